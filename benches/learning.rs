@@ -27,9 +27,12 @@ const AXONS: usize = 64;
 const COMPARTMENTS: usize = 1024;
 const P: f64 = 0.05;
 const STEPS: usize = 256;
-/// Far above anything the 64 synapses deliver (64 * 255 << 6 ~ 2^20), so exactly the chosen
-/// compartments spike.
-const FORCE_CURRENT: i32 = 1 << 22;
+/// Threshold mantissa: the threshold is `VTH_MANT << 6` = 2^20.
+const VTH_MANT: u32 = 1 << 14;
+/// Above the threshold by far more than the synapses deliver in one step (at most a handful of
+/// axons x |w| <= 100 x 2^6 ~ 2^15), and inside the 22-bit q accumulator (|q| < 2^21), so exactly
+/// the chosen compartments spike.
+const FORCE_CURRENT: i32 = (1 << 20) + (1 << 19);
 
 struct SplitMix(u64);
 impl SplitMix {
@@ -45,7 +48,7 @@ impl SplitMix {
 
 fn image(plastic: bool) -> BoardImage {
     let mut core = CoreImage::new(CoreAddress::new(0, 0));
-    let p = CompartmentParams { decay_u: 4095, decay_v: 4095, vth_mant: 1 << 16, ..Default::default() };
+    let p = CompartmentParams { decay_u: 4095, decay_v: 4095, vth_mant: VTH_MANT, ..Default::default() };
     for _ in 0..COMPARTMENTS {
         core.push_compartment(p);
     }
@@ -166,6 +169,8 @@ fn bench_learning(c: &mut Criterion) {
         t_with += t / ROUNDS as f64;
         updates += u / ROUNDS as f64;
     }
+    let spikes_per_step = with.total_counters().spikes as f64 / (ROUNDS * STEPS) as f64;
+    assert!(spikes_per_step > 0.0, "the forced compartments must spike (post spikes drive y0)");
     let learning = (t_with - t_without).max(0.0);
     let per_update = learning / updates.max(1.0);
     let delivery = (t_without - t_base).max(1e-12);
@@ -173,7 +178,8 @@ fn bench_learning(c: &mut Criterion) {
     eprintln!(
         "learning bench: {events:.0} synaptic events/step delivered in {:.1} us/step ({:.2} ns/event); \
          learning adds {:.1} us/step for {updates:.0} synapse updates ({:.2} ns/update); \
-         learning epoch / delivery of the same number of events = {:.2} (target <= 3)",
+         learning epoch / delivery of the same number of events = {:.2} (target <= 3); \
+         {spikes_per_step:.1} post spikes/step",
         delivery * 1e6,
         per_event * 1e9,
         learning * 1e6,

@@ -162,7 +162,8 @@ fn on_chip_mode_learns_with_no_host_writes() {
     let mut changed = false;
     for c in agent.episode_counts() {
         assert_eq!(c.host_weight_writes, 0, "{c:?}");
-        assert!(c.learning_updates >= c.env_steps, "{c:?}");
+        // The engine evaluates exactly the synapse whose x0 and y0 both fired: (s, a).
+        assert_eq!(c.learning_updates, c.env_steps, "{c:?}");
         assert!(c.chip_steps >= 2 + 3 * c.env_steps && c.chip_steps <= 2 + 4 * c.env_steps, "{c:?}");
         changed |= c.learning_updates > 0;
     }
@@ -171,4 +172,35 @@ fn on_chip_mode_learns_with_no_host_writes() {
     let topology = agent.topology();
     assert!(topology.edges.iter().any(|e| e.q <= -5.0), "no learned failure value");
     assert!(topology.edges.iter().any(|e| e.q >= 3.0), "no learned survival value");
+}
+
+/// The discount in the readouts' membrane time constant (`decay_v` = 41 for γ = 0.99, the chip
+/// keeps 4055/4096 = 0.98999 of v per step): one more chip step per environment step, the same
+/// accounting, and at this quantisation the same r1 targets as the host's γ, so the same returns.
+#[test]
+fn discount_in_the_membrane_time_constant_matches_the_host_discount() {
+    assert_eq!(BmuChipSingleAgent::discount_decay_v(0.99), 41);
+    for update in [agents::BmuUpdateMode::Host, agents::BmuUpdateMode::OnChip] {
+        let plain = BmuChipSingleOptions { update, ..BmuChipSingleOptions::default() };
+        let in_tau = BmuChipSingleOptions { discount_in_time_constant: true, ..plain.clone() };
+        let (plain_agent, plain_out) = train(plain, &BoardSpec::loihi1(), 5, 40);
+        let (agent, out) = train(in_tau, &BoardSpec::loihi1(), 5, 40);
+        assert!(out.error.is_none(), "{:?}", out.error);
+        let k = agent.chip_steps_per_env_step();
+        assert_eq!(k, plain_agent.chip_steps_per_env_step() + 1);
+        for c in agent.episode_counts() {
+            assert!(
+                c.chip_steps >= 2 + k * c.env_steps && c.chip_steps <= 2 + (k + 2) * c.env_steps,
+                "{c:?}"
+            );
+            match update {
+                agents::BmuUpdateMode::Host => assert_eq!(c.host_weight_writes, c.env_steps),
+                agents::BmuUpdateMode::OnChip => {
+                    assert_eq!(c.host_weight_writes, 0);
+                    assert_eq!(c.learning_updates, c.env_steps);
+                }
+            }
+        }
+        assert_eq!(out.returns(), plain_out.returns(), "{update:?}");
+    }
 }

@@ -56,7 +56,7 @@ impl ReferenceAgent {
             discretizer: Discretizer::default(),
             index: HashMap::new(),
             q: Vec::new(),
-            rng: SplitMix(seed ^ 0x5eed_0f_4ef0),
+            rng: SplitMix(seed ^ 0x005e_ed0f_4ef0),
             zero_init,
         }
     }
@@ -190,12 +190,11 @@ fn host_mode_matches_the_reference_band_and_the_zero_init_control_fails_it() {
 }
 
 /// The acceptance for on-chip learning: over 40 seeds, on-chip and host differ by at most
-/// 10 moving-average convergences and 40 in mean last-100 return, and on-chip sits in the
-/// reference band. Ignored by default: the learning engine evaluates every synapse into the
-/// spiking readout (~600) in each learning step, about 11 s per seed on a loaded 2-core machine.
-/// Run: `cargo test --release --test bmu_single_stats -- --ignored`.
+/// 10 moving-average convergences and 40 in mean last-100 return, on-chip sits in the reference
+/// band, and the zero-init negative control run on chip falls outside it. The learning engine
+/// evaluates only the synapses whose x0 and y0 both fired (one per learning step), so on-chip
+/// costs about twice host mode (~0.4 s per seed in release on this 2-core machine).
 #[test]
-#[ignore = "about 4 minutes in release on 2 cores"]
 fn on_chip_matches_host_over_40_seeds() {
     let reference: Vec<SeedResult> = (0..SEEDS).into_par_iter().map(|s| reference_seed(s, false)).collect();
     let reference = aggregate(&reference);
@@ -206,8 +205,17 @@ fn on_chip_matches_host_over_40_seeds() {
     let on_chip: Vec<SeedResult> =
         (0..SEEDS).into_par_iter().map(|s| agent_seed(s, &on_chip_options)).collect();
     let on_chip = aggregate(&on_chip);
-    eprintln!("reference {reference:?}\nhost      {host:?}\non-chip   {on_chip:?}");
+    let control_options =
+        BmuChipSingleOptions { q_init: BmuQInit { half_width_steps: 0 }, ..on_chip_options };
+    let control: Vec<SeedResult> =
+        (0..SEEDS).into_par_iter().map(|s| agent_seed(s, &control_options)).collect();
+    let control = aggregate(&control);
+    eprintln!("reference {reference:?}\nhost      {host:?}\non-chip   {on_chip:?}\ncontrol   {control:?}");
     assert!(within_band(&on_chip, &reference), "on-chip {on_chip:?} outside the band of {reference:?}");
+    assert!(
+        !within_band(&control, &reference),
+        "the on-chip negative control {control:?} passed the band of {reference:?}"
+    );
     assert!(on_chip.converged.abs_diff(host.converged) <= 10, "host {host:?} vs on-chip {on_chip:?}");
     assert!((on_chip.mean_last100 - host.mean_last100).abs() <= 40.0, "host {host:?} vs on-chip {on_chip:?}");
 }

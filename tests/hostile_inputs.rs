@@ -259,7 +259,6 @@ fn network_non_finite_values_are_rejected() {
 }
 
 #[test]
-#[ignore = "compile accepts Raw decay_u = 65535 and builds an image verify rejects (crates/compiler/src/lower.rs raw path has no range check), owner must fix"]
 fn network_out_of_range_references_are_rejected() {
     for (from, to) in [
         ("(1, [0, 1])", "(1, [0, 7])"),
@@ -299,7 +298,6 @@ fn network_out_of_range_references_are_rejected() {
 }
 
 #[test]
-#[ignore = "aborts out of memory: crates/compiler/src/lower.rs:291 allocates n_neurons values unchecked, owner must fix"]
 fn network_with_a_trillion_neurons_is_an_error_not_an_allocation() {
     for n in ["1000000000000", "18446744073709551615"] {
         let e = net_rejects(&NET.replace("n_neurons: 4", &format!("n_neurons: {n}")));
@@ -308,7 +306,6 @@ fn network_with_a_trillion_neurons_is_an_error_not_an_allocation() {
 }
 
 #[test]
-#[ignore = "aborts out of memory: crates/compiler/src/lower.rs:433 allocates n_outputs sources unchecked, owner must fix"]
 fn network_with_a_trillion_input_sources_is_an_error_not_an_allocation() {
     let e = net_rejects(&NET.replace("n_outputs: 2", "n_outputs: 1000000000000"));
     assert!(e.contains("'in'"), "{e}");
@@ -458,20 +455,40 @@ fn case_json_of_a_known_format_with_bad_fields_fails() {
     }
 }
 
+/// Sets `key` of a real case to 10^12 and checks the case FAILs (naming itself) instead of allocating.
+fn huge_size_fails(dir: &str, file: &str, key: &str) -> String {
+    let text = read(&format!("tests/data/oracle/{dir}/{file}"));
+    let mut value: serde_json::Value = serde_json::from_str(&text).unwrap();
+    value[key] = serde_json::json!(1_000_000_000_000_u64);
+    case_fails(file, &value.to_string())
+}
+
 #[test]
-#[ignore = "aborts out of memory: crates/conformance/src/nengo_loihi.rs:430 allocates from the case's sizes unchecked, owner must fix"]
-fn case_json_with_huge_sizes_is_rejected_without_allocating() {
-    for (dir, file, key) in [
-        ("nengo-loihi", "f_chain3.json", "n_steps"),
-        ("nengo-loihi", "f_chain3.json", "n_compartments"),
-        ("learning", "b2l_01_pair_stdp_exc.json", "n_steps"),
-        ("learning", "b2l_01_pair_stdp_exc.json", "n_pre"),
-        ("learning", "b2l_01_pair_stdp_exc.json", "n_post"),
-    ] {
-        let text = read(&format!("tests/data/oracle/{dir}/{file}"));
-        let mut value: serde_json::Value = serde_json::from_str(&text).unwrap();
-        value[key] = serde_json::json!(1_000_000_000_000_u64);
-        case_fails(file, &value.to_string());
+fn nengo_loihi_case_with_huge_sizes_is_rejected_without_allocating() {
+    for (key, limit) in [("n_steps", "limit of 16777216 steps"), ("n_compartments", "over the limit of")] {
+        let shown = huge_size_fails("nengo-loihi", "f_chain3.json", key);
+        assert!(shown.contains(key) && shown.contains(limit), "{shown}");
+    }
+    // The saved regression input: both sizes at 10^12.
+    let text = read("tests/data/hostile/case/nengo-huge-n-compartments.json");
+    let shown = case_fails("nengo-huge-n-compartments.json", &text);
+    assert!(shown.contains("limit"), "{shown}");
+    // An input of 10^12 neurons without axons would otherwise push 10^12 host sources.
+    let text = read("tests/data/hostile/case/nengo-input-trillion-neurons-no-axons.json");
+    let shown = case_fails("trillion-inputs", &text);
+    assert!(shown.contains("input 0 n_neurons") && shown.contains("limit of 16777216"), "{shown}");
+    // A spike listed at step u64::MAX is delivered never, not at step u64::MAX + 1 (a debug overflow).
+    let text = read("tests/data/hostile/case/nengo-spike-at-step-u64-max.json");
+    case_fails("late-spike", &text);
+}
+
+#[test]
+fn learning_case_with_huge_sizes_is_rejected_without_allocating() {
+    for file in ["b2l_01_pair_stdp_exc.json", "lava_01_pair_stdp_epoch1.json"] {
+        for key in ["n_steps", "n_pre", "n_post"] {
+            let shown = huge_size_fails("learning", file, key);
+            assert!(shown.contains(key) && shown.contains("limit"), "{file} {key}: {shown}");
+        }
     }
 }
 

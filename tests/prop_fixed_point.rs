@@ -6,9 +6,11 @@
 //!
 //! Fixed seed and case counts (`BMU_FUZZ_CASES` raises them, `BMU_FUZZ_SEED` changes the seed).
 //!
-//! Not covered here: weight updates of the on-chip learning engine (`chip::learning`) stay on the
-//! grid. That module is compiled only with chip's `learning-wip` feature, which this package does not
-//! enable; chip's own tests cover it until the feature is removed.
+//! Weight updates of the on-chip learning engine staying on the weight grid are in
+//! `tests/prop_laws.rs`.
+
+#[path = "support/prop_runner.rs"]
+mod prop_runner;
 
 use chip::{
     decay, keep_u, keep_v, wrap, wrap_q, wrap_u, BoardOptions, BoardSpec, DECAY_MAX, Q_BITS, U_BITS,
@@ -18,41 +20,9 @@ use compiler::{
     compile, verify, Compiled, Input, InputKind, Lif, Live, Network, Neuron, Options, Probe, ProbeKind,
 };
 use proptest::prelude::*;
-use proptest::test_runner::{Config, RngAlgorithm, TestCaseError, TestRng, TestRunner};
+use proptest::test_runner::TestCaseError;
 
-fn cases(default: u32) -> u32 {
-    std::env::var("BMU_FUZZ_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(default)
-}
-
-fn run<S: Strategy>(
-    name: &str,
-    default_cases: u32,
-    strategy: S,
-    check: impl Fn(S::Value) -> Result<(), TestCaseError>,
-) where
-    S::Value: std::fmt::Debug,
-{
-    let seed: u64 = std::env::var("BMU_FUZZ_SEED").ok().and_then(|v| v.parse().ok()).unwrap_or(0);
-    let mut key = [7u8; 32];
-    key[..8].copy_from_slice(&seed.to_le_bytes());
-    for (i, b) in name.bytes().enumerate() {
-        key[8 + i % 24] ^= b;
-    }
-    let n = cases(default_cases);
-    let config = Config {
-        cases: n,
-        failure_persistence: None,
-        rng_algorithm: RngAlgorithm::ChaCha,
-        ..Config::default()
-    };
-    let started = std::time::Instant::now();
-    let result = TestRunner::new_with_rng(config, TestRng::from_seed(RngAlgorithm::ChaCha, &key))
-        .run(&strategy, check);
-    println!("PROP target={name} cases={n} seconds={:.3}", started.elapsed().as_secs_f64());
-    if let Err(e) = result {
-        panic!("{name}: {e}");
-    }
-}
+const SUITE: prop_runner::Suite = prop_runner::Suite { key_fill: 7, tag: "PROP" };
 
 /// Values around every edge the compartment update can produce, plus anything in i64.
 fn interesting_i64() -> impl Strategy<Value = i64> {
@@ -68,31 +38,37 @@ fn interesting_i64() -> impl Strategy<Value = i64> {
 
 #[test]
 fn decay_never_increases_the_magnitude() {
-    run("decay-magnitude", 20_000, (interesting_i64(), 0..=DECAY_MAX, 0..=DECAY_MAX), |(x, du, dv)| {
-        // The state registers are at most 32 bits wide; beyond that the product is not meaningful.
-        let x = x.clamp(-(1i64 << 40), 1i64 << 40);
-        for keep in [keep_u(du), keep_v(dv)] {
-            prop_assert!((0..=4096).contains(&keep), "keep {} for decay {}/{}", keep, du, dv);
-            let y = decay(x, keep);
-            prop_assert!(y.unsigned_abs() <= x.unsigned_abs(), "decay({}, {}) = {}", x, keep, y);
-            // Same sign or zero: a decay never flips the state.
-            prop_assert!(y == 0 || y.signum() == x.signum(), "decay({}, {}) = {}", x, keep, y);
-        }
-        // A larger decay constant never keeps more.
-        if du < DECAY_MAX {
-            prop_assert!(decay(x, keep_u(du + 1)).unsigned_abs() <= decay(x, keep_u(du)).unsigned_abs());
-        }
-        if dv < DECAY_MAX {
-            prop_assert!(decay(x, keep_v(dv + 1)).unsigned_abs() <= decay(x, keep_v(dv)).unsigned_abs());
-        }
-        Ok(())
-    });
+    prop_runner::run(
+        &SUITE,
+        "decay-magnitude",
+        20_000,
+        (interesting_i64(), 0..=DECAY_MAX, 0..=DECAY_MAX),
+        |(x, du, dv)| {
+            // The state registers are at most 32 bits wide; beyond that the product is not meaningful.
+            let x = x.clamp(-(1i64 << 40), 1i64 << 40);
+            for keep in [keep_u(du), keep_v(dv)] {
+                prop_assert!((0..=4096).contains(&keep), "keep {} for decay {}/{}", keep, du, dv);
+                let y = decay(x, keep);
+                prop_assert!(y.unsigned_abs() <= x.unsigned_abs(), "decay({}, {}) = {}", x, keep, y);
+                // Same sign or zero: a decay never flips the state.
+                prop_assert!(y == 0 || y.signum() == x.signum(), "decay({}, {}) = {}", x, keep, y);
+            }
+            // A larger decay constant never keeps more.
+            if du < DECAY_MAX {
+                prop_assert!(decay(x, keep_u(du + 1)).unsigned_abs() <= decay(x, keep_u(du)).unsigned_abs());
+            }
+            if dv < DECAY_MAX {
+                prop_assert!(decay(x, keep_v(dv + 1)).unsigned_abs() <= decay(x, keep_v(dv)).unsigned_abs());
+            }
+            Ok(())
+        },
+    );
 }
 
 #[test]
 fn decay_of_any_i64_does_not_panic() {
     // In debug builds an unchecked multiply would panic; the decay must wrap instead.
-    run("decay-total", 5_000, (any::<i64>(), any::<u16>()), |(x, d)| {
+    prop_runner::run(&SUITE, "decay-total", 5_000, (any::<i64>(), any::<u16>()), |(x, d)| {
         let _ = decay(x, keep_u(d));
         let _ = decay(x, keep_v(d.min(DECAY_MAX)));
         Ok(())
@@ -109,7 +85,7 @@ fn wrap_reference(x: i64, bits: u32) -> i64 {
 
 #[test]
 fn wrap_is_identity_inside_and_twos_complement_outside() {
-    run("wrap", 20_000, (interesting_i64(), 1u32..=62), |(x, bits)| {
+    prop_runner::run(&SUITE, "wrap", 20_000, (interesting_i64(), 1u32..=62), |(x, bits)| {
         let lo = -(1i64 << bits);
         let hi = (1i64 << bits) - 1;
         let w = wrap(x, bits);
@@ -121,7 +97,7 @@ fn wrap_is_identity_inside_and_twos_complement_outside() {
         prop_assert_eq!(wrap(w, bits), w, "not idempotent");
         Ok(())
     });
-    run("wrap-q-u", 20_000, interesting_i64(), |x| {
+    prop_runner::run(&SUITE, "wrap-q-u", 20_000, interesting_i64(), |x| {
         prop_assert_eq!(wrap_q(x), wrap_reference(x, Q_BITS));
         prop_assert_eq!(wrap_u(x), wrap_reference(x, U_BITS));
         Ok(())
@@ -131,12 +107,18 @@ fn wrap_is_identity_inside_and_twos_complement_outside() {
 #[test]
 fn wrap_is_additive_modulo_its_range() {
     // wrap(a + b) = wrap(wrap(a) + wrap(b)): accumulating wrapped partial sums loses nothing.
-    run("wrap-additive", 10_000, (interesting_i64(), interesting_i64(), 1u32..=40), |(a, b, bits)| {
-        let a = a >> 2;
-        let b = b >> 2;
-        prop_assert_eq!(wrap(a + b, bits), wrap(wrap(a, bits) + wrap(b, bits), bits));
-        Ok(())
-    });
+    prop_runner::run(
+        &SUITE,
+        "wrap-additive",
+        10_000,
+        (interesting_i64(), interesting_i64(), 1u32..=40),
+        |(a, b, bits)| {
+            let a = a >> 2;
+            let b = b >> 2;
+            prop_assert_eq!(wrap(a + b, bits), wrap(wrap(a, bits) + wrap(b, bits), bits));
+            Ok(())
+        },
+    );
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -329,7 +311,7 @@ fn weights_on_grid(c: &Compiled) -> Result<(), TestCaseError> {
 #[test]
 fn compile_then_verify_holds_on_random_networks() {
     let spec = BoardSpec::loihi1();
-    run("compile-verify", 150, random_net(300), |r| {
+    prop_runner::run(&SUITE, "compile-verify", 150, random_net(300), |r| {
         let net = build(&r);
         match compile(&net, &spec, &Options::default()) {
             Ok(c) => {
@@ -397,7 +379,7 @@ fn trajectory(
 fn splitting_preserves_behaviour() {
     let small = small_core_spec();
     let big = big_core_spec();
-    run("split-behaviour", 60, random_net(60), |mut r| {
+    prop_runner::run(&SUITE, "split-behaviour", 60, random_net(60), |mut r| {
         // Splitting is only behaviour-preserving where discretization does not depend on the piece:
         // raw populations (no discretization) always qualify.
         r.float = false;

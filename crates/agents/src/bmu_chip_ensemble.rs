@@ -32,8 +32,9 @@ use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64;
 
 use chip::{
-    BoardOptions, BoardSpec, ChipError, CompartmentIdx, CoreSlot, CurrentInjection, HostInputTiming,
-    HostInputs, HostSourceIdx, Resource, SynapseEntryIdx, DECAY_MAX, WEIGHT_MANT_MAX, WEIGHT_MANT_MIN,
+    BoardOptions, BoardSpec, ChipError, CompartmentIdx, CoreAddress, CoreSlot, CurrentInjection,
+    HostInputTiming, HostInputs, HostSourceIdx, Resource, SynapseEntryIdx, DECAY_MAX, WEIGHT_MANT_MAX,
+    WEIGHT_MANT_MIN,
 };
 use compiler::{
     block_limits, compile, summary_lines, utilization_text, Allocator, BlockUtilization, CompileError,
@@ -45,6 +46,7 @@ use gym::{
 };
 
 use crate::bmu_chip_single::BmuEpisodeCounts;
+use crate::chip_usage::board_core_utilization;
 use crate::graph::{NeuronId, TransitionGraph};
 use crate::metrics::{
     greedy_first, topology_from, ParameterCount, TopologyRecorder, TopologyReport, TopologySnapshot,
@@ -61,6 +63,8 @@ pub const BMU_ENSEMBLE_READOUT_VTH_MANT: u32 = 1 << 12;
 pub const BMU_ENSEMBLE_CHIP_STEPS_PER_ENV_STEP: u64 = 1;
 /// Seed purpose of the initial-Q stream under the master seed ("BMUEQI").
 pub const SEED_PURPOSE_BMU_ENSEMBLE_Q_INIT: u64 = 0x424d_5545_5149;
+/// Purpose of the chip's master seed (the per-core PRNG streams) of this agent's board.
+pub const SEED_PURPOSE_BMU_ENSEMBLE_CHIP: u64 = 0x424d_5545_4348; // "BMUECH"
 /// The network's name on the board.
 pub const BMU_ENSEMBLE_NETWORK: &str = "bmu_chip_per_ensemble";
 
@@ -227,8 +231,13 @@ impl BmuChipEnsembleAgent {
         let compiled =
             compile(&net, &options.board, &Options { allocator: options.allocator, ..Options::default() })
                 .map_err(BmuChipEnsembleError::Compiler)?;
-        let mut live =
-            Live::start(compiled, &net, BoardOptions::default()).map_err(BmuChipEnsembleError::Compiler)?;
+        // The board has no noise or learning, so its PRNG streams are never drawn; they are still
+        // seeded from the run's seed, so that no stream is shared by all runs.
+        let board_options = BoardOptions {
+            master_seed: derive_seed(options.seed, SEED_PURPOSE_BMU_ENSEMBLE_CHIP),
+            ..BoardOptions::default()
+        };
+        let mut live = Live::start(compiled, &net, board_options).map_err(BmuChipEnsembleError::Compiler)?;
         // Only host-driven inputs live on this board, so delivering them in the step they are sent
         // is what makes K = 1 possible (Live defaults to NextStep for scheduled inputs).
         live.board.set_host_input_timing(HostInputTiming::SameStep);
@@ -327,6 +336,23 @@ impl BmuChipEnsembleAgent {
             self.options.allocator.name()
         ));
         lines
+    }
+
+    /// Per core in use, its utilization read from the running board's tables, labelled with the
+    /// ensemble placed on it, or `chip 0 core 0: 283 ensembles` when a core holds several.
+    pub fn utilization(&self) -> Vec<BlockUtilization> {
+        let compiled = &self.live.compiled;
+        let labels_on = |address: CoreAddress| -> String {
+            let blocks = compiled.alloc.cores.iter().find(|c| c.address == address).map(|c| &c.blocks[..]);
+            match blocks.unwrap_or(&[]) {
+                [] => address.to_string(),
+                [only] => compiled.blocks[*only].label.clone(),
+                many => format!("{address}: {} ensembles", many.len()),
+            }
+        };
+        board_core_utilization(&self.live.board, &self.options.board.chip.core, |_, address| {
+            labels_on(address)
+        })
     }
 
     /// Cores and chips the allocator has in use.

@@ -29,6 +29,7 @@ use gym::{
     derive_seed, ConvergenceCriteria, Discretizer, DiscretizerConfig, DiscretizerError, Obs, Transition,
 };
 
+use crate::chip_usage::board_core_utilization;
 use crate::graph::{NeuronId, TransitionGraph};
 use crate::metrics::{
     greedy_first, topology_from, ParameterCount, TopologyRecorder, TopologyReport, TopologySnapshot,
@@ -54,6 +55,8 @@ const READOUT_TEACHER_CURRENT: i32 = (READOUT_VTH_MANT as i32) << (chip::VTH_EXP
 /// Seed purposes under the master seed.
 pub const SEED_PURPOSE_BMU_SINGLE_Q_INIT: u64 = 0x424d_5553_5149; // "BMUSQI"
 pub const SEED_PURPOSE_BMU_SINGLE_ROUNDING: u64 = 0x424d_5553_524e; // "BMUSRN"
+/// The chip's master seed (its per-core PRNG streams: on-chip stochastic rounding).
+pub const SEED_PURPOSE_BMU_SINGLE_CHIP: u64 = 0x424d_5553_4348; // "BMUSCH"
 /// The paper's block size (58.6% of a 1024-compartment core).
 pub const BMU_PAPER_BLOCK_COMPARTMENTS: usize = 600;
 
@@ -162,6 +165,12 @@ pub struct BmuChipSingleOptions {
     /// true: the failure update still adds γ·V(s'). false (default): its target is the reward alone.
     pub terminal_bootstrap: bool,
     pub criteria: ConvergenceCriteria,
+    /// The paper's idea that the discount can live in a time constant: the readouts' membranes
+    /// decay with `decay_v = round(4096 (1 − γ))` (41 for γ = 0.99, τ ≈ 99.5 steps), the host reads
+    /// γ·Q(s′, ·) from the membranes one step after delivery and adds only the reward. One more
+    /// chip step per environment step (docs/bmu-chip.md). false (default): the host multiplies by γ.
+    #[serde(default)]
+    pub discount_in_time_constant: bool,
 }
 
 impl Default for BmuChipSingleOptions {
@@ -177,6 +186,7 @@ impl Default for BmuChipSingleOptions {
             q_init: BmuQInit::default(),
             terminal_bootstrap: false,
             criteria: ConvergenceCriteria::default(),
+            discount_in_time_constant: false,
         }
     }
 }
@@ -230,7 +240,7 @@ pub struct BmuEpisodeCounts {
 }
 
 /// Where one state lives on the board.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 struct StateSite {
     core: CoreSlot,
     compartment: CompartmentIdx,
@@ -239,6 +249,7 @@ struct StateSite {
 }
 
 /// The single-block BMU agent on the emulated chip.
+#[derive(serde::Serialize, serde::Deserialize)]
 pub struct BmuChipSingleAgent {
     options: BmuChipSingleOptions,
     spec: BoardSpec,
@@ -264,6 +275,8 @@ pub struct BmuChipSingleAgent {
     counts: BmuEpisodeCounts,
     history: Vec<BmuEpisodeCounts>,
     learning_updates_total: u64,
+    /// Published constants, not state: a restored agent uses the current table.
+    #[serde(skip)]
     energy: EnergyTable,
 }
 
@@ -286,10 +299,14 @@ fn state_params() -> CompartmentParams {
     }
 }
 
-fn readout_params() -> CompartmentParams {
+fn readout_params(options: &BmuChipSingleOptions) -> CompartmentParams {
     CompartmentParams {
         decay_u: DECAY_MAX,
-        decay_v: DECAY_MAX,
+        decay_v: if options.discount_in_time_constant {
+            BmuChipSingleAgent::discount_decay_v(options.gamma)
+        } else {
+            DECAY_MAX
+        },
         vth_mant: READOUT_VTH_MANT,
         ..CompartmentParams::default()
     }
@@ -389,7 +406,7 @@ impl BmuChipSingleAgent {
         let address = CoreAddress::new(0, 0);
         let mut core = CoreImage::new(address);
         for _ in 0..n_actions {
-            core.push_compartment(readout_params());
+            core.push_compartment(readout_params(&options));
         }
         core.synapse_groups.push(synapse_group(options.update));
         if options.update == BmuUpdateMode::OnChip {
@@ -416,8 +433,12 @@ impl BmuChipSingleAgent {
             }
         }
         let image = BoardImage { cores: vec![core], host_sources: vec![] };
-        let board =
-            Board::new(spec, image, BoardOptions::default()).map_err(|e| Self::chip_error(e, "", 0, ""))?;
+        // Each run seed gets its own chip streams (stochastic rounding of on-chip updates).
+        let board_options = BoardOptions {
+            master_seed: derive_seed(seed, SEED_PURPOSE_BMU_SINGLE_CHIP),
+            ..BoardOptions::default()
+        };
+        let board = Board::new(spec, image, board_options).map_err(|e| Self::chip_error(e, "", 0, ""))?;
         let block_core = board.slot(address).ok_or_else(|| {
             BmuChipSingleError::Chip(ChipError::Internal("core 0 missing after build".into()))
         })?;
@@ -444,6 +465,17 @@ impl BmuChipSingleAgent {
             energy: EnergyTable::default(),
             options,
         })
+    }
+
+    /// The readouts' membrane decay that keeps γ of v per step in the discount-in-time-constant
+    /// mode: `round(4096 (1 − γ))` (the chip keeps `4096 − decay_v` of 4096), 41 for γ = 0.99, so
+    /// the chip's discount is 4055/4096 = 0.98999 (τ = −1/ln(0.98999) ≈ 99.4 steps).
+    pub fn discount_decay_v(gamma: f64) -> u16 {
+        let decay = (f64::from(1u32 << chip::DECAY_BITS) * (1.0 - gamma)).round();
+        if decay.is_nan() {
+            return DECAY_MAX;
+        }
+        decay.clamp(0.0, f64::from(DECAY_MAX)) as u16
     }
 
     /// The on-chip rule: `dw = α(2(r1 + q_min_steps) − w)` as two products gated by the pre spike
@@ -505,9 +537,10 @@ impl BmuChipSingleAgent {
     }
     /// Chip steps per environment step, when no self-loop forces a re-read.
     pub fn chip_steps_per_env_step(&self) -> u64 {
+        let discount_step = u64::from(self.options.discount_in_time_constant);
         match self.options.update {
-            BmuUpdateMode::Host => 2,
-            BmuUpdateMode::OnChip => 3,
+            BmuUpdateMode::Host => 2 + discount_step,
+            BmuUpdateMode::OnChip => 3 + discount_step,
         }
     }
 
@@ -542,21 +575,10 @@ impl BmuChipSingleAgent {
 
     /// Per block (core), the nengo-loihi-style lines: `LoihiBlock(bmu_single): 58.6% compartments, ...`.
     pub fn utilization(&self) -> Vec<BlockUtilization> {
-        let limits = &self.spec.chip.core;
-        (0..self.board.n_cores())
-            .filter_map(|i| {
-                let slot = CoreSlot(i as u32);
-                let usage = self.board.core_usage(slot)?;
-                let label = if i == 0 { "bmu_single".to_owned() } else { format!("bmu_single[{i}]") };
-                Some(BlockUtilization {
-                    label,
-                    compartments: (usage.compartments, u64::from(limits.max_compartments)),
-                    in_axons: (usage.input_axons, u64::from(limits.max_input_axons)),
-                    out_axons: (usage.output_axons, u64::from(limits.max_output_axons)),
-                    synapse_bits: (usage.synapse_bits, limits.max_synapse_bits),
-                })
-            })
-            .collect()
+        board_core_utilization(&self.board, &self.spec.chip.core, |slot, _| match slot.index() {
+            0 => "bmu_single".to_owned(),
+            i => format!("bmu_single[{i}]"),
+        })
     }
 
     /// The utilization summary as text lines (block lines, the average, then a totals line).
@@ -784,10 +806,86 @@ impl BmuChipSingleAgent {
     fn target_steps(&self, reward: f64, bootstrap_steps: Option<i32>) -> i32 {
         let qs = self.options.q_scale;
         let v = bootstrap_steps.map_or(0.0, |s| f64::from(s) * qs.q_per_step);
-        let target = reward + self.options.gamma * v;
+        self.target_steps_of(reward + self.options.gamma * v)
+    }
+
+    /// The target `r + γV(s′)`, already summed, on the r1 grid.
+    fn target_steps_of(&self, target: f64) -> i32 {
+        let qs = self.options.q_scale;
         let level = ((target - qs.q_min()) / qs.q_per_step).round_ties_even();
         let level = if level.is_nan() { 0.0 } else { level.clamp(0.0, f64::from(BMU_TARGET_LEVELS - 1)) };
         level as i32 + qs.q_min_steps
+    }
+}
+
+impl BmuChipSingleAgent {
+    /// Makes every readout spike this step, so its membrane restarts from 0 (the discount mode's
+    /// v must hold exactly one delivery).
+    fn reset_readout_membranes(&mut self) {
+        for a in 0..self.options.n_actions {
+            self.inputs.currents.push(CurrentInjection {
+                core: self.block_core,
+                compartment: CompartmentIdx(a as u32),
+                current: READOUT_TEACHER_CURRENT,
+            });
+        }
+    }
+
+    /// γ·V(s′) in Q units from the readout membranes, one step after Q(s′, ·) arrived.
+    fn discounted_value_of_membranes(&self) -> Result<f64, BmuChipSingleError> {
+        let state = self
+            .board
+            .core_state(self.block_core)
+            .ok_or_else(|| BmuChipSingleError::Chip(ChipError::Internal("block core has no state".into())))?;
+        let best = state.v[..self.options.n_actions].iter().copied().max().unwrap_or(0);
+        Ok(f64::from(best) / f64::from(BMU_CURRENT_PER_STEP) * self.options.q_scale.q_per_step)
+    }
+
+    /// One environment step with the discount in the readouts' membrane time constant:
+    /// 1. drive s′ and make the readouts spike (their v restarts from 0);
+    /// 2. Q(s′, ·) arrives: u gives the greedy read, v = Q(s′, ·);
+    /// 3. no input: v = dec(Q(s′, ·)) = γ·Q(s′, ·), read by the host, which adds the reward
+    ///    (on-chip mode drives s here so that its axons fire in step 4);
+    /// 4. (on-chip) the learning step, as without the discount.
+    ///
+    /// A self-loop re-reads s′ (2 steps) after the update.
+    fn learn_with_discount_in_time_constant(
+        &mut self,
+        t: &Transition,
+        i: NeuronId,
+        k: NeuronId,
+    ) -> Result<(), BmuChipSingleError> {
+        self.drive(k);
+        self.reset_readout_membranes();
+        self.run_step()?;
+        self.run_read_step(k)?;
+        if self.options.update == BmuUpdateMode::OnChip {
+            self.drive(i);
+        }
+        self.run_step()?;
+        let discounted = self.discounted_value_of_membranes()?;
+        let bootstrap = if self.options.terminal_bootstrap || !t.terminated { discounted } else { 0.0 };
+        let target = self.target_steps_of(t.reward + bootstrap);
+        match self.options.update {
+            BmuUpdateMode::Host => self.host_update(i, t.action, target)?,
+            BmuUpdateMode::OnChip => {
+                let r1 = (target - self.options.q_scale.q_min_steps) as u8;
+                self.board
+                    .set_reward_trace(self.block_core, RewardChannelIdx(0), r1)
+                    .map_err(BmuChipSingleError::Chip)?;
+                self.inputs.currents.push(CurrentInjection {
+                    core: self.block_core,
+                    compartment: CompartmentIdx(t.action as u32),
+                    current: READOUT_TEACHER_CURRENT,
+                });
+                self.run_step()?;
+            }
+        }
+        if k == i {
+            self.read(k)?;
+        }
+        self.current = Some((t.next_obs, k));
+        Ok(())
     }
 }
 
@@ -819,6 +917,9 @@ impl gym::Agent for BmuChipSingleAgent {
         let k = self.enter(&t.next_obs)?;
         self.graph.add_edge(i, t.action, k);
         self.counts.env_steps += 1;
+        if self.options.discount_in_time_constant {
+            return self.learn_with_discount_in_time_constant(t, i, k);
+        }
         // Every environment step runs the chip: drive s', read Q(s', ·) (V(s') is read before
         // Q(s, a) changes, so a self-loop bootstraps from the old value, as in Algorithm 1).
         let self_loop = k == i;
@@ -964,8 +1065,11 @@ mod explore {
     #[test]
     #[ignore]
     fn explore_seeds() {
+        // BMU_EXPLORE_DISCOUNT=1: the discount in the readouts' membrane time constant.
+        let discount_in_time_constant = std::env::var("BMU_EXPLORE_DISCOUNT").is_ok_and(|v| v == "1");
         for update in [BmuUpdateMode::Host, BmuUpdateMode::OnChip] {
-            let options = BmuChipSingleOptions { update, ..BmuChipSingleOptions::default() };
+            let options =
+                BmuChipSingleOptions { update, discount_in_time_constant, ..BmuChipSingleOptions::default() };
             let start = std::time::Instant::now();
             let (mut conv, mut last, mut states, mut chip_steps) = (0, 0.0, 0, 0u64);
             let seeds: u64 =
@@ -987,7 +1091,7 @@ mod explore {
             }
             let secs = start.elapsed().as_secs_f64();
             eprintln!(
-                "{update:?}: converged {conv}/{seeds}, mean last-100 {:.1}, mean states {:.1}, {:.2} s/seed, {:.0} chip steps/s",
+                "{update:?} (discount in time constant: {discount_in_time_constant}): converged {conv}/{seeds}, mean last-100 {:.1}, mean states {:.1}, {:.2} s/seed, {:.0} chip steps/s",
                 last / seeds as f64,
                 states as f64 / seeds as f64,
                 secs / seeds as f64,

@@ -88,7 +88,7 @@ fn label_key(label: &StateLabel) -> u64 {
 
 /// Neurons by label, their spawn episode and visit count, the distinct `(pre, action, post)` edges,
 /// and the statistics kept up to date edge by edge (so recording them every episode is free).
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct TransitionGraph {
     n_actions: usize,
     labels: Vec<StateLabel>,

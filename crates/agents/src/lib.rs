@@ -13,6 +13,7 @@
 mod bmu_chip_ensemble;
 mod bmu_chip_single;
 mod bmu_float;
+mod chip_usage;
 mod graph;
 mod metrics;
 mod q_table;
@@ -21,7 +22,7 @@ mod synaptic_q;
 pub use bmu_chip_ensemble::{
     BmuChipEnsembleAgent, BmuChipEnsembleError, BmuChipEnsembleOptions, BMU_ENSEMBLE_CHIP_STEPS_PER_ENV_STEP,
     BMU_ENSEMBLE_CURRENT_PER_LSB, BMU_ENSEMBLE_NETWORK, BMU_ENSEMBLE_READOUT_VTH_MANT,
-    BMU_ENSEMBLE_WEIGHT_EXP, SEED_PURPOSE_BMU_ENSEMBLE_Q_INIT,
+    BMU_ENSEMBLE_WEIGHT_EXP, SEED_PURPOSE_BMU_ENSEMBLE_CHIP, SEED_PURPOSE_BMU_ENSEMBLE_Q_INIT,
 };
 pub use bmu_chip_single::{
     BlockSizing, BmuChipSingleAgent, BmuChipSingleError, BmuChipSingleOptions, BmuEpisodeCounts, BmuQInit,
@@ -29,6 +30,7 @@ pub use bmu_chip_single::{
     BMU_TARGET_LEVELS, BMU_WEIGHT_EXP, BMU_WEIGHT_GRID,
 };
 pub use bmu_float::{BmuFloatAgent, BmuFloatError, BmuFloatOptions, BmuReadout, ReadoutDesign, BMU_FLOAT_DT};
+pub use chip_usage::board_core_utilization;
 pub use graph::{DegreeDistribution, GraphSnapshot, GraphStats, NeuronId, TransitionGraph};
 pub use metrics::{
     greedy_first, topology_from, ParameterCount, TopologyEdge, TopologyNode, TopologyRecorder,

@@ -75,7 +75,7 @@ pub trait TopologyReport {
 
 /// Per-episode bookkeeping an agent embeds: the statistics history and the snapshot taken the moment
 /// the moving-average rule is met (the paper counts its network at convergence).
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct TopologyRecorder {
     tracker: ConvergenceTracker,
     history: Vec<GraphStats>,

@@ -65,6 +65,7 @@ pub const SEED_PURPOSE_Q_TABLE: u64 = 0x5154_4142_4c45; // "QTABLE"
 
 /// ε-greedy tabular Q-learning. It also records the transition graph over the rows it visits, so
 /// that it reports the same statistics as the graph agents.
+#[derive(serde::Serialize, serde::Deserialize)]
 pub struct QTableAgent {
     options: QTableOptions,
     discretizer: Discretizer,

@@ -152,6 +152,10 @@ pub const SEED_PURPOSE_EXPLORATION: u64 = 0x4558_504c_4f52; // "EXPLOR"
 
 /// Algorithm 1: one neuron (V) per discretized state, one synapse (Q) per action, the gate of the
 /// max-Q synapse opens (ties: action 0), and `Q <- Q + α((−Q + r) + γV(s'))` after each step.
+///
+/// Serializes to its complete training state except the Q-init source, which a deserialized agent
+/// gets back through [`SynapticQAgent::set_q_init_source`] (until then it draws nothing).
+#[derive(serde::Serialize, serde::Deserialize)]
 pub struct SynapticQAgent {
     options: SynapticQOptions,
     discretizer: Discretizer,
@@ -159,6 +163,7 @@ pub struct SynapticQAgent {
     /// `neuron * n_actions + action`.
     q: Vec<f64>,
     values: Vec<f64>,
+    #[serde(skip, default = "no_q_init_source")]
     q_init_source: Box<dyn QInitSource>,
     exploration_rng: Pcg64,
     epsilon: f64,
@@ -166,6 +171,12 @@ pub struct SynapticQAgent {
     /// The neuron of the observation last handed over (begin_episode or learn's next_obs).
     current: Option<(Obs, NeuronId)>,
     recorder: TopologyRecorder,
+}
+
+/// What a deserialized agent draws from until its source is given back: nothing (a forgotten
+/// `set_q_init_source` fails with `QInitExhausted` instead of silently drawing other values).
+fn no_q_init_source() -> Box<dyn QInitSource> {
+    Box::new(ListedQInit::default())
 }
 
 impl std::fmt::Debug for SynapticQAgent {
@@ -222,6 +233,10 @@ impl SynapticQAgent {
 
     pub fn options(&self) -> &SynapticQOptions {
         &self.options
+    }
+    /// Replaces the Q-init source (a restored agent's stream, positioned where the saved one was).
+    pub fn set_q_init_source(&mut self, source: Box<dyn QInitSource>) {
+        self.q_init_source = source;
     }
     pub fn graph(&self) -> &TransitionGraph {
         &self.graph

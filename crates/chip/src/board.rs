@@ -17,7 +17,7 @@ use crate::image::{
 };
 
 /// When the host's spikes and currents given to [`Board::step`] for step t are integrated.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum HostInputTiming {
     /// In step t itself (the W benchmark: raster row t is delivered in step t).
     #[default]
@@ -28,7 +28,7 @@ pub enum HostInputTiming {
 }
 
 /// How a board runs. Results never depend on `threads`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct BoardOptions {
     /// Worker threads for stepping cores in parallel; 0 = all available. Boards with fewer than
     /// `min_cores_per_thread * 2` cores in use run on the calling thread.
@@ -42,7 +42,9 @@ pub struct BoardOptions {
     /// Seeds the per-core noise streams (with the core's global index).
     pub master_seed: u64,
     /// Skip the update of cores whose state is all zero and that get no input, bias or noise this
-    /// step. Bit-identical to not skipping (such a core stays at 0); on by default.
+    /// step, and, within a core without delays or noise, of each compartment at rest with no bias
+    /// and no input (the core keeps a list of its awake compartments while they are few).
+    /// Bit-identical to not skipping (such a compartment stays at 0); on by default.
     pub skip_idle_cores: bool,
 }
 
@@ -60,7 +62,7 @@ impl Default for BoardOptions {
 }
 
 /// A spike the host sends straight to an input axon.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct AxonSpike {
     pub core: CoreSlot,
     pub axon: AxonIdx,
@@ -68,7 +70,7 @@ pub struct AxonSpike {
 }
 
 /// A current the host adds to a compartment's synaptic input q (before the 21-bit wrap).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct CurrentInjection {
     pub core: CoreSlot,
     pub compartment: CompartmentIdx,
@@ -77,14 +79,14 @@ pub struct CurrentInjection {
 
 /// Recorded noise draws for one core's step: one draw (in -127..=127) per compartment; the draws of
 /// compartments without noise are ignored. Used in the step they are given, whatever the timing.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct NoiseDraws {
     pub core: CoreSlot,
     pub draws: Vec<i32>,
 }
 
 /// What the host hands to one step. Spikes and currents obey [`BoardOptions::host_input_timing`].
-#[derive(Debug, Clone, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct HostInputs {
     pub source_spikes: Vec<HostSourceIdx>,
     pub axon_spikes: Vec<AxonSpike>,
@@ -116,17 +118,17 @@ pub struct CoreStateView<'a> {
 
 /// A running board.
 pub struct Board {
-    spec: BoardSpec,
-    options: BoardOptions,
-    cores: Vec<CoreRuntime>,
+    pub(crate) spec: BoardSpec,
+    pub(crate) options: BoardOptions,
+    pub(crate) cores: Vec<CoreRuntime>,
     slot_by_address: HashMap<CoreAddress, u32>,
-    host_sources: Vec<HostSource>,
+    pub(crate) host_sources: Vec<HostSource>,
     host_routes: Vec<Vec<RoutedTarget>>,
     pool: Option<rayon::ThreadPool>,
-    time: u64,
-    last: StepCounters,
-    totals: StepCounters,
-    pending_weight_writes: u64,
+    pub(crate) time: u64,
+    pub(crate) last: StepCounters,
+    pub(crate) totals: StepCounters,
+    pub(crate) pending_weight_writes: u64,
     draw_index: Vec<u32>,
     route_buf: Vec<RoutedTarget>,
 }
@@ -312,6 +314,13 @@ impl Board {
         self.last
     }
     /// The counters summed over every step since the board was built.
+    /// Compartment updates the last step computed, over all cores: the work the idle skips left
+    /// (a compartment at rest with no input and no bias costs none). Not a result: it depends on
+    /// `skip_idle_cores`, which never changes what the board computes.
+    pub fn last_compartments_visited(&self) -> u64 {
+        self.cores.iter().map(|c| c.compartments_visited).sum()
+    }
+
     pub fn total_counters(&self) -> StepCounters {
         self.totals
     }
@@ -535,7 +544,7 @@ impl Board {
 
     /// Applies `change` to a copy of one core's image, checks the result against the chip config
     /// and only then installs it.
-    fn modify_core<R>(
+    pub(crate) fn modify_core<R>(
         &mut self,
         slot: CoreSlot,
         change: impl FnOnce(&mut CoreImage) -> Result<R, ChipError>,

@@ -11,15 +11,23 @@ use crate::learning::runtime::{CoreLearning, FlatTables};
 use crate::learning::RewardChannelIdx;
 use crate::prng::CorePrng;
 
+/// The per-compartment idle skip visits a list of awake compartments while at most
+/// 1/`AWAKE_LIST_MAX_FRACTION_INV` of the core is awake; above that the plain loop over every
+/// compartment is cheaper (it vectorises, the list does not).
+pub(crate) const AWAKE_LIST_MAX_FRACTION_INV: usize = 4;
+/// After a plain update the list is rebuilt only when at most 1/`AWAKE_LIST_REBUILD_FRACTION_INV`
+/// of the core is awake, so that a core near the threshold does not flip between the two every step.
+pub(crate) const AWAKE_LIST_REBUILD_FRACTION_INV: usize = 8;
+
 /// A spike arriving at an input axon of a core.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 pub struct InputSpike {
     pub axon: AxonIdx,
     pub atom: u16,
 }
 
 /// Counters of one step (or, summed, of a run).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct StepCounters {
     /// Compartment spikes emitted.
     pub spikes: u64,
@@ -81,8 +89,8 @@ pub(crate) struct CoreRuntime {
     row_start: Vec<u32>,
     row_shift: Vec<u8>,
     syn_target: Vec<u16>,
-    syn_weight: Vec<i16>,
-    syn_delay: Vec<u8>,
+    pub(crate) syn_weight: Vec<i16>,
+    pub(crate) syn_delay: Vec<u8>,
     // Output axons, flattened and routed.
     pub out_start: Vec<u32>,
     pub out_targets: Vec<RoutedTarget>,
@@ -91,8 +99,8 @@ pub(crate) struct CoreRuntime {
     pub v: Vec<i32>,
     pub refractory: Vec<u8>,
     /// Dendritic accumulator ring: `ring_len` slots of `n` accumulators; step t reads slot t % ring_len.
-    ring: Vec<i64>,
-    ring_len: usize,
+    pub(crate) ring: Vec<i64>,
+    pub(crate) ring_len: usize,
     pub prng: CorePrng,
     noise_buf: Vec<i64>,
     spike_flags: Vec<u8>,
@@ -104,9 +112,22 @@ pub(crate) struct CoreRuntime {
     pub counters: StepCounters,
     pub first_overflow: Option<(CompartmentIdx, OverflowKind)>,
     /// The step the next call of `step` computes (used to re-home delayed input when the ring grows).
-    next_step_hint: u64,
+    pub(crate) next_step_hint: u64,
     /// All of u, v and the refractory counters are 0 (and, with no bias or noise, stay 0 without input).
-    at_rest: bool,
+    pub(crate) at_rest: bool,
+    /// Per-compartment idle skip (idle skip on, no delays, no noise): when `awake_valid`, every
+    /// compartment outside `awake` has u = v = 0, no refractory count, no bias and no input, so its
+    /// update would leave it unchanged and silent. `awake_flag[i]` says whether i is in the list.
+    /// Derived state: anything that changes the tables or the dynamic state from outside the step
+    /// clears `awake_valid`, and the next plain update rebuilds the list.
+    awake: Vec<u32>,
+    awake_flag: Vec<u8>,
+    awake_sorted: bool,
+    awake_valid: bool,
+    /// Compartments with a non-zero bias (never asleep).
+    n_biased: usize,
+    /// Compartments the last update visited (all of them, or the awake list): work, not a result.
+    pub(crate) compartments_visited: u64,
     /// The learning engines of this core; `None` (and no cost) without learning profiles.
     pub learning: Option<Box<CoreLearning>>,
     /// Largest delay a learning rule may give a synapse (the chip's `max_synaptic_delay`).
@@ -164,6 +185,12 @@ impl CoreRuntime {
             counters: StepCounters::default(),
             first_overflow: None,
             at_rest: true,
+            awake: Vec::new(),
+            awake_flag: Vec::new(),
+            awake_sorted: true,
+            awake_valid: false,
+            n_biased: 0,
+            compartments_visited: 0,
             next_step_hint: 1,
             learning: None,
             learning_delay_limit: max_synaptic_delay.min(u8::MAX as u32) as u8,
@@ -198,7 +225,9 @@ impl CoreRuntime {
         self.refract = cx.refract_delay.clone();
         self.noise_enabled = cx.noise_enabled.clone();
         self.any_noise = self.noise_enabled.iter().any(|&e| e);
-        self.has_bias = self.bias.iter().any(|&b| b != 0);
+        self.n_biased = self.bias.iter().filter(|&&b| b != 0).count();
+        self.has_bias = self.n_biased > 0;
+        self.awake_valid = false;
 
         self.entry_row0.clear();
         self.row_start.clear();
@@ -318,6 +347,8 @@ impl CoreRuntime {
         self.refractory.resize(n, 0);
         self.noise_buf.resize(n, 0);
         self.spike_flags.resize(n, 0);
+        self.awake_flag.resize(n, 0);
+        self.awake_valid = false;
     }
 
     pub fn axon_count(&self) -> usize {
@@ -356,6 +387,7 @@ impl CoreRuntime {
         self.currents_next.clear();
         self.spiked.clear();
         self.at_rest = true;
+        self.awake_valid = false;
     }
 
     /// Feeds an FNV-1a hash with the dynamic state.
@@ -413,10 +445,19 @@ impl CoreRuntime {
             && !self.any_noise
         {
             // u = v = 0 with no input, bias or noise stays 0 and cannot spike (vth >= 0).
+            self.compartments_visited = 0;
             return;
         }
         let slot = (step % self.ring_len as u64) as usize;
-        self.integrate(step, slot);
+        // The awake list needs every input to land in the slot read now (no delays) and no noise
+        // (a noise draw wakes every compartment, and the draws must be taken in compartment order).
+        let list_possible = skip_idle && self.ring_len == 1 && !self.any_noise;
+        let use_list = list_possible && self.awake_valid;
+        if use_list {
+            self.integrate::<true>(step, slot);
+        } else {
+            self.integrate::<false>(step, slot);
+        }
 
         // Learning, part 1: the pre spikes of the rows that were delivered this step.
         if let Some(learning) = self.learning.as_deref_mut() {
@@ -453,17 +494,29 @@ impl CoreRuntime {
             }
         }
         let at_membrane = self.image.noise.at_membrane;
-        match (noise, at_membrane, strict) {
-            (false, _, false) => self.update::<0, false>(slot),
-            (false, _, true) => self.update::<0, true>(slot),
-            (true, false, false) => self.update::<1, false>(slot),
-            (true, false, true) => self.update::<1, true>(slot),
-            (true, true, false) => self.update::<2, false>(slot),
-            (true, true, true) => self.update::<2, true>(slot),
-        }
-        for (i, &f) in self.spike_flags.iter().enumerate() {
-            if f != 0 {
-                self.spiked.push(CompartmentIdx(i as u32));
+        if use_list && self.awake.len() * AWAKE_LIST_MAX_FRACTION_INV <= n {
+            if strict {
+                self.update_awake::<true>();
+            } else {
+                self.update_awake::<false>();
+            }
+        } else {
+            let awake_after = match (noise, at_membrane, strict) {
+                (false, _, false) => self.update::<0, false>(slot),
+                (false, _, true) => self.update::<0, true>(slot),
+                (true, false, false) => self.update::<1, false>(slot),
+                (true, false, true) => self.update::<1, true>(slot),
+                (true, true, false) => self.update::<2, false>(slot),
+                (true, true, true) => self.update::<2, true>(slot),
+            };
+            for (i, &f) in self.spike_flags.iter().enumerate() {
+                if f != 0 {
+                    self.spiked.push(CompartmentIdx(i as u32));
+                }
+            }
+            self.awake_valid = false;
+            if list_possible && (awake_after + self.n_biased) * AWAKE_LIST_REBUILD_FRACTION_INV <= n {
+                self.rebuild_awake();
             }
         }
         self.counters.spikes = self.spiked.len() as u64;
@@ -514,7 +567,9 @@ impl CoreRuntime {
         }
     }
 
-    fn integrate(&mut self, step: u64, slot: usize) {
+    /// Adds this step's input to the accumulators. `MARK`: also put every compartment that receives
+    /// input on the awake list (only used without delays).
+    fn integrate<const MARK: bool>(&mut self, step: u64, slot: usize) {
         let n = self.u.len();
         let mut events = 0u64;
         let delays = !self.syn_delay.is_empty();
@@ -532,7 +587,19 @@ impl CoreRuntime {
             events += (end - start) as u64;
             let targets = &self.syn_target[start..end];
             let weights = &self.syn_weight[start..end];
-            if !delays {
+            if MARK {
+                let base = base as usize;
+                let acc = &mut self.ring[slot * n + base..slot * n + n];
+                for (&t, &w) in targets.iter().zip(weights) {
+                    acc[t as usize] += (w as i64) << shift;
+                    let cx = base + t as usize;
+                    if self.awake_flag[cx] == 0 {
+                        self.awake_flag[cx] = 1;
+                        self.awake.push(cx as u32);
+                        self.awake_sorted = false;
+                    }
+                }
+            } else if !delays {
                 let acc = &mut self.ring[slot * n + base as usize..slot * n + n];
                 for (&t, &w) in targets.iter().zip(weights) {
                     acc[t as usize] += (w as i64) << shift;
@@ -547,14 +614,20 @@ impl CoreRuntime {
         }
         for &(cx, current) in &self.currents_now {
             self.ring[slot * n + cx as usize] += current as i64;
+            if MARK && self.awake_flag[cx as usize] == 0 {
+                self.awake_flag[cx as usize] = 1;
+                self.awake.push(cx);
+                self.awake_sorted = false;
+            }
         }
         self.counters.synaptic_events = events;
         self.counters.axon_spikes = self.inbox_now.len() as u64;
     }
 
-    /// The compartment update of FORMAT.md step 5. `NOISE`: 0 none, 1 at the dendrite (into q),
-    /// 2 at the membrane (into u2).
-    fn update<const NOISE: u8, const STRICT: bool>(&mut self, slot: usize) {
+    /// The compartment update of FORMAT.md step 5 over every compartment. `NOISE`: 0 none, 1 at
+    /// the dendrite (into q), 2 at the membrane (into u2). Returns how many compartments are left
+    /// with a non-zero u, v or refractory count (the awake list's size, bias aside).
+    fn update<const NOISE: u8, const STRICT: bool>(&mut self, slot: usize) -> usize {
         let n = self.u.len();
         let (vmin, vmax) = (self.image.vmin, self.image.vmax);
         let q_all = &mut self.ring[slot * n..slot * n + n];
@@ -568,60 +641,98 @@ impl CoreRuntime {
         let vth = &self.vth[..n];
         let refract = &self.refract[..n];
         let noise = &self.noise_buf[..n];
-        let (mut ov_q, mut ov_u, mut ov_u2) = (0u64, 0u64, 0u64);
+        let mut overflows = OverflowTally::default();
         let mut busy = 0i32;
-        let mut first: Option<(CompartmentIdx, OverflowKind)> = None;
+        let mut awake = 0usize;
         for i in 0..n {
             let mut q = q_all[i];
             q_all[i] = 0;
+            let (mut noise_q, mut noise_u2) = (0, 0);
             if NOISE == 1 {
-                q += noise[i];
+                noise_q = noise[i];
             }
-            let qw = wrap_q(q);
-            let u_raw = decay(u[i] as i64, keep_u[i]) + qw;
-            let uw = wrap_u(u_raw);
-            let mut u2_raw = uw + bias[i];
             if NOISE == 2 {
-                u2_raw += noise[i];
+                noise_u2 = noise[i];
             }
-            let u2 = wrap_u(u2_raw);
-            let (fq, fu, fu2) = (qw != q, uw != u_raw, u2 != u2_raw);
-            ov_q += fq as u64;
-            ov_u += fu as u64;
-            ov_u2 += fu2 as u64;
-            if STRICT && first.is_none() && (fq || fu || fu2) {
-                let kind = if fq {
-                    OverflowKind::Q
-                } else if fu {
-                    OverflowKind::U
-                } else {
-                    OverflowKind::U2
-                };
-                first = Some((CompartmentIdx(i as u32), kind));
-            }
-            // v is 32-bit signed arithmetic without a 23-bit wrap (nengo-loihi's int32), then clamped.
-            let mut vi = (decay(v[i] as i64, keep_v[i]) as i32).wrapping_add(u2 as i32);
-            vi = vi.clamp(vmin, vmax);
-            let r = refractory[i];
-            if r > 0 {
-                vi = 0;
-            }
-            let spike = vi > vth[i];
-            if spike {
-                vi = 0;
-            }
-            let r_new = if spike { refract[i] } else { r }.saturating_sub(1);
-            refractory[i] = r_new;
-            u[i] = uw as i32;
-            v[i] = vi;
-            flags[i] = spike as u8;
-            busy |= uw as i32 | vi | r_new as i32;
+            q += noise_q;
+            let params = CompartmentParams {
+                keep_u: keep_u[i],
+                keep_v: keep_v[i],
+                bias: bias[i],
+                vth: vth[i],
+                refract: refract[i],
+                vmin,
+                vmax,
+            };
+            let out = lif_update::<STRICT>(q, noise_u2, &mut u[i], &mut v[i], &mut refractory[i], &params);
+            overflows.count::<STRICT>(i, out.overflow);
+            flags[i] = out.spike as u8;
+            busy |= out.state_or;
+            awake += (out.state_or != 0) as usize;
         }
-        self.counters.overflow_q = ov_q;
-        self.counters.overflow_u = ov_u;
-        self.counters.overflow_u2 = ov_u2;
-        self.first_overflow = first;
+        overflows.store(&mut self.counters, &mut self.first_overflow);
         self.at_rest = busy == 0;
+        self.compartments_visited = n as u64;
+        awake
+    }
+
+    /// The same update, visiting only the awake list (no noise, no delays: see `awake`). The list
+    /// is sorted first, so spikes and the first overflow come out in compartment order exactly as
+    /// the full loop gives them; compartments that fall asleep leave the list.
+    fn update_awake<const STRICT: bool>(&mut self) {
+        if !self.awake_sorted {
+            self.awake.sort_unstable();
+            self.awake_sorted = true;
+        }
+        let (vmin, vmax) = (self.image.vmin, self.image.vmax);
+        let mut overflows = OverflowTally::default();
+        let mut busy = 0i32;
+        let mut kept = 0usize;
+        for k in 0..self.awake.len() {
+            let i = self.awake[k] as usize;
+            let q = self.ring[i];
+            self.ring[i] = 0;
+            let params = CompartmentParams {
+                keep_u: self.keep_u[i],
+                keep_v: self.keep_v[i],
+                bias: self.bias[i],
+                vth: self.vth[i],
+                refract: self.refract[i],
+                vmin,
+                vmax,
+            };
+            let out =
+                lif_update::<STRICT>(q, 0, &mut self.u[i], &mut self.v[i], &mut self.refractory[i], &params);
+            overflows.count::<STRICT>(i, out.overflow);
+            if out.spike {
+                self.spiked.push(CompartmentIdx(i as u32));
+            }
+            busy |= out.state_or;
+            if out.state_or != 0 || params.bias != 0 {
+                self.awake[kept] = i as u32;
+                kept += 1;
+            } else {
+                self.awake_flag[i] = 0;
+            }
+        }
+        self.compartments_visited = self.awake.len() as u64;
+        self.awake.truncate(kept);
+        overflows.store(&mut self.counters, &mut self.first_overflow);
+        self.at_rest = busy == 0;
+    }
+
+    /// Rebuilds the awake list from the state after a full update.
+    fn rebuild_awake(&mut self) {
+        self.awake.clear();
+        for i in 0..self.u.len() {
+            let awake = (self.u[i] | self.v[i] | self.refractory[i] as i32) != 0 || self.bias[i] != 0;
+            self.awake_flag[i] = awake as u8;
+            if awake {
+                self.awake.push(i as u32);
+            }
+        }
+        self.awake_sorted = true;
+        self.awake_valid = true;
     }
 
     /// The first overflow of the last step as an error (strict mode).
@@ -632,5 +743,102 @@ impl CoreRuntime {
             compartment,
             kind,
         })
+    }
+}
+
+/// One compartment's decoded parameters for [`lif_update`].
+struct CompartmentParams {
+    keep_u: i64,
+    keep_v: i64,
+    bias: i64,
+    vth: i32,
+    refract: u8,
+    vmin: i32,
+    vmax: i32,
+}
+
+/// What one compartment's update produced.
+struct LifOutcome {
+    spike: bool,
+    /// Which of q, u, u2 wrapped (bits 0, 1, 2).
+    overflow: u8,
+    /// u | v | refractory after the update: 0 exactly when the compartment is at rest.
+    state_or: i32,
+}
+
+const OVERFLOW_BIT_Q: u8 = 1;
+const OVERFLOW_BIT_U: u8 = 2;
+const OVERFLOW_BIT_U2: u8 = 4;
+
+/// FORMAT.md step 5 for one compartment: q (input plus dendritic noise) into u, bias and membrane
+/// noise into u2, then v, the refractory counter and the threshold test. Shared by the full loop
+/// and the awake list so that the two cannot drift apart.
+#[inline(always)]
+fn lif_update<const STRICT: bool>(
+    q: i64,
+    noise_u2: i64,
+    u: &mut i32,
+    v: &mut i32,
+    refractory: &mut u8,
+    p: &CompartmentParams,
+) -> LifOutcome {
+    let qw = wrap_q(q);
+    let u_raw = decay(*u as i64, p.keep_u) + qw;
+    let uw = wrap_u(u_raw);
+    let u2_raw = uw + p.bias + noise_u2;
+    let u2 = wrap_u(u2_raw);
+    let overflow = ((qw != q) as u8) * OVERFLOW_BIT_Q
+        | ((uw != u_raw) as u8) * OVERFLOW_BIT_U
+        | ((u2 != u2_raw) as u8) * OVERFLOW_BIT_U2;
+    // v is 32-bit signed arithmetic without a 23-bit wrap (nengo-loihi's int32), then clamped.
+    let mut vi = (decay(*v as i64, p.keep_v) as i32).wrapping_add(u2 as i32);
+    vi = vi.clamp(p.vmin, p.vmax);
+    let r = *refractory;
+    if r > 0 {
+        vi = 0;
+    }
+    let spike = vi > p.vth;
+    if spike {
+        vi = 0;
+    }
+    let r_new = if spike { p.refract } else { r }.saturating_sub(1);
+    *refractory = r_new;
+    *u = uw as i32;
+    *v = vi;
+    LifOutcome { spike, overflow, state_or: uw as i32 | vi | r_new as i32 }
+}
+
+/// Overflow counts of one update, and (strict mode) the first compartment that overflowed.
+#[derive(Default)]
+struct OverflowTally {
+    q: u64,
+    u: u64,
+    u2: u64,
+    first: Option<(CompartmentIdx, OverflowKind)>,
+}
+
+impl OverflowTally {
+    #[inline(always)]
+    fn count<const STRICT: bool>(&mut self, compartment: usize, overflow: u8) {
+        self.q += (overflow & OVERFLOW_BIT_Q != 0) as u64;
+        self.u += (overflow & OVERFLOW_BIT_U != 0) as u64;
+        self.u2 += (overflow & OVERFLOW_BIT_U2 != 0) as u64;
+        if STRICT && overflow != 0 && self.first.is_none() {
+            let kind = if overflow & OVERFLOW_BIT_Q != 0 {
+                OverflowKind::Q
+            } else if overflow & OVERFLOW_BIT_U != 0 {
+                OverflowKind::U
+            } else {
+                OverflowKind::U2
+            };
+            self.first = Some((CompartmentIdx(compartment as u32), kind));
+        }
+    }
+
+    fn store(self, counters: &mut StepCounters, first_overflow: &mut Option<(CompartmentIdx, OverflowKind)>) {
+        counters.overflow_q = self.q;
+        counters.overflow_u = self.u;
+        counters.overflow_u2 = self.u2;
+        *first_overflow = self.first;
     }
 }

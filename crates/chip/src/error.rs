@@ -54,7 +54,7 @@ impl std::fmt::Display for Resource {
 }
 
 /// The three wrap sites of the compartment update (FORMAT.md step 5).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 pub enum OverflowKind {
     /// The 21-bit (+sign) synaptic accumulator, nengo-loihi's "Overflow in q0".
     Q,

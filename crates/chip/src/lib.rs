@@ -17,11 +17,13 @@ mod config;
 mod core;
 mod error;
 mod fixed;
+mod grow;
 mod ids;
 mod image;
 pub mod learning;
 mod prng;
 mod probe;
+mod snapshot;
 pub mod workload;
 
 pub use crate::board::{
@@ -34,6 +36,7 @@ pub use crate::fixed::{
     decay, keep_u, keep_v, noise_value, wrap, wrap_q, wrap_u, DECAY_BITS, NOISE_DRAW_MAX, Q_BITS, U_BITS,
     VTH_EXP, WEIGHT_EXP_OFFSET,
 };
+pub use crate::grow::RowExtension;
 pub use crate::ids::{
     AxonIdx, ChipId, CompartmentIdx, CoreAddress, CoreId, CoreSlot, HostSourceIdx, SynapseEntryIdx,
     SynapseGroupIdx,
@@ -46,3 +49,7 @@ pub use crate::image::{
 };
 pub use crate::prng::CorePrng;
 pub use crate::probe::ProbeSet;
+pub use crate::snapshot::{
+    decode_frame, encode_frame, fnv1a64, SnapshotError, BOARD_SNAPSHOT_KIND, SNAPSHOT_FORMAT_VERSION,
+    SNAPSHOT_HEADER_BYTES, SNAPSHOT_MAGIC, SNAPSHOT_MAX_COUNT, SNAPSHOT_MAX_THREADS,
+};

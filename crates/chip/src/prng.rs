@@ -4,7 +4,7 @@
 
 /// One core's noise stream. The state advances by the golden-ratio increment and every output is
 /// the SplitMix64 finaliser of the new state.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct CorePrng {
     state: u64,
 }

@@ -211,6 +211,98 @@ fn idle_core_skipping_is_bit_exact() {
     assert_eq!(run(true), run(false));
 }
 
+/// The per-compartment skip (the awake list) against the plain step and the scalar reference:
+/// one large quiet core (few biased compartments, input on a few steps) and a dense one.
+#[test]
+fn idle_compartment_skipping_is_bit_exact_and_skips() {
+    for (seed, n_cx, quiet) in [(41u64, 512usize, true), (42, 512, true), (43, 64, false)] {
+        let (spec, mut image) = random_board(seed, 2, n_cx, false);
+        for core in &mut image.cores {
+            core.noise = CoreNoise::default();
+            core.compartments.noise_enabled.iter_mut().for_each(|e| *e = false);
+            if quiet {
+                // Decays that reach 0 (decay 0 keeps u or v forever), and 1 biased compartment in
+                // 40 (of 1 in 5), so that most of the core can fall asleep between inputs.
+                let cx = &mut core.compartments;
+                cx.decay_u.iter_mut().for_each(|d| *d = (*d).max(400));
+                cx.decay_v.iter_mut().for_each(|d| *d = (*d).max(256));
+                // Little recurrence, or the network excites itself into sustained activity.
+                for (i, targets) in core.output_axons.iter_mut().enumerate() {
+                    if i % 8 != 0 {
+                        targets.clear();
+                    }
+                }
+                for (i, b) in core.compartments.bias_mant.iter_mut().enumerate() {
+                    if i % 40 != 0 {
+                        *b = 0;
+                    }
+                }
+            }
+        }
+        let inputs = |t: u64| {
+            if !quiet || t % 9 < 2 {
+                random_inputs(seed, t, 8, 2, n_cx)
+            } else {
+                HostInputs::default()
+            }
+        };
+        for strict in [false, true] {
+            let run = |skip: bool| {
+                let options = BoardOptions {
+                    skip_idle_cores: skip,
+                    strict_overflow: strict,
+                    master_seed: seed,
+                    ..Default::default()
+                };
+                let mut board = Board::new(&spec, image.clone(), options).unwrap();
+                let mut trace = Vec::new();
+                let mut visited = 0u64;
+                for t in 1..=300u64 {
+                    let result = board.step(&inputs(t)).map_err(|e| e.to_string());
+                    visited += board.last_compartments_visited();
+                    let spiked: Vec<Vec<u32>> = (0..2)
+                        .map(|c| board.core_state(CoreSlot(c)).unwrap().spiked.iter().map(|x| x.0).collect())
+                        .collect();
+                    trace.push((board.state_hash(), spiked, board.last_counters(), result));
+                }
+                (trace, visited)
+            };
+            let (plain, plain_visited) = run(false);
+            let (skipping, skip_visited) = run(true);
+            for (t, (a, b)) in plain.iter().zip(&skipping).enumerate() {
+                assert_eq!(a, b, "seed {seed} strict {strict}: step {} differs", t + 1);
+            }
+            let spikes: usize = plain.iter().map(|(_, s, _, _)| s.iter().map(Vec::len).sum::<usize>()).sum();
+            assert!(spikes > 50, "seed {seed}: the network is active ({spikes} spikes)");
+            assert_eq!(plain_visited, 300 * 2 * n_cx as u64);
+            if quiet {
+                assert!(
+                    skip_visited * 5 < plain_visited,
+                    "seed {seed}: the skip visited {skip_visited} of {plain_visited} compartment updates"
+                );
+            }
+        }
+        // And against the scalar reference model.
+        let options = BoardOptions { master_seed: seed, ..Default::default() };
+        let mut board = Board::new(&spec, image.clone(), options).unwrap();
+        let mut reference = Reference::new(image.clone(), seed, spec.chip.cores_per_chip as u64);
+        for t in 1..=300u64 {
+            let hi = inputs(t);
+            board.step(&hi).unwrap();
+            reference.step(&hi);
+            for c in 0..2 {
+                let s = board.core_state(CoreSlot(c as u32)).unwrap();
+                let u: Vec<i64> = s.u.iter().map(|&x| x as i64).collect();
+                let v: Vec<i64> = s.v.iter().map(|&x| x as i64).collect();
+                assert_eq!(u, reference.u[c], "seed {seed} step {t} core {c} u");
+                assert_eq!(v, reference.v[c], "seed {seed} step {t} core {c} v");
+                let sp: Vec<usize> = s.spiked.iter().map(|c| c.index()).collect();
+                assert_eq!(sp, reference.spiked[c], "seed {seed} step {t} core {c} spikes");
+            }
+        }
+    }
+}
+
 #[test]
 fn reset_keeps_weights_and_clears_state() {
     let (spec, image) = random_board(31, 4, 16, true);

@@ -354,6 +354,24 @@ fn address(spec: &BoardSpec, global_core: u64) -> CoreAddress {
     CoreAddress::new((global_core / cpc) as u32, (global_core % cpc) as u32)
 }
 
+/// The first core not in `used` at or after `cursor` (below `end`), advancing `cursor` past it:
+/// the one scan behind both "next free core on this chip" and "next free core on the board".
+fn first_unused(
+    used: &HashSet<CoreAddress>,
+    cursor: &mut u64,
+    end: u64,
+    address_of: impl Fn(u64) -> CoreAddress,
+) -> Option<CoreAddress> {
+    while *cursor < end {
+        let a = address_of(*cursor);
+        *cursor += 1;
+        if !used.contains(&a) {
+            return Some(a);
+        }
+    }
+    None
+}
+
 /// Number of cores kept open for first-fit packing.
 pub const PACK_WINDOW: usize = 4;
 
@@ -386,27 +404,17 @@ impl AllocState {
     }
 
     fn first_free_on_chip(&mut self, spec: &BoardSpec, chip: u32) -> Option<CoreAddress> {
-        let cpc = spec.chip.cores_per_chip;
         let next = self.next_per_chip.get_mut(chip as usize)?;
-        while *next < cpc {
-            let a = CoreAddress::new(chip, *next);
-            *next += 1;
-            if !self.used.contains(&a) {
-                return Some(a);
-            }
-        }
-        None
+        let mut cursor = u64::from(*next);
+        let found = first_unused(&self.used, &mut cursor, u64::from(spec.chip.cores_per_chip), |k| {
+            CoreAddress::new(chip, k as u32)
+        });
+        *next = cursor as u32;
+        found
     }
 
     fn next_free(&mut self, spec: &BoardSpec) -> Option<CoreAddress> {
-        while self.next_global < spec.total_cores() {
-            let a = address(spec, self.next_global);
-            self.next_global += 1;
-            if !self.used.contains(&a) {
-                return Some(a);
-            }
-        }
-        None
+        first_unused(&self.used, &mut self.next_global, spec.total_cores(), |k| address(spec, k))
     }
 
     fn open_core(&mut self, a: CoreAddress, needs: &BlockNeeds) -> usize {

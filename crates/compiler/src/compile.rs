@@ -230,6 +230,7 @@ pub(crate) fn check_sizes(net: &Network, spec: &BoardSpec) -> Result<(), Compile
             return Err(too_big(object, Resource::Compartments, p.n_neurons as u64, compartments));
         }
     }
+    crate::lower::check_network_limits(net, &spec.chip.core).map_err(|e| invalid(e.object, e.message))?;
     for i in &net.inputs {
         if i.n_outputs as u64 > input_axons {
             let object = format!("input '{}'", i.label);

@@ -11,6 +11,7 @@ mod allocate;
 mod block;
 mod compile;
 mod discretize;
+mod grow;
 mod learn;
 mod lower;
 mod network;
@@ -39,8 +40,12 @@ pub use discretize::{
     configure_compartments, discretize_block, ConfigureError, DiscretizeError, DiscretizeInfo, Discretized,
     NeuronKind, ScaleBranch, WeightScale, BIAS_MAX, DECAY_SCALE_THRESHOLD, VTH_MAX,
 };
+pub use grow::GrowReport;
 pub use learn::{compile_rule, rule_profile, traces_read, DEFAULT_TRACE_IMPULSE, DEFAULT_TRACE_TAU_STEPS};
-pub use lower::{lower, BlockOrigin, InputSchedule, LowerError, Model, ModelBlock, ModelInput, StepCurrent};
+pub use lower::{
+    check_network_limits, lower, BlockOrigin, InputSchedule, LowerError, Model, ModelBlock, ModelInput,
+    StepCurrent, RAW_VMAX_EXP_MAX, RAW_VMIN_EXP_MAX,
+};
 pub use network::{
     locate_label, Connection, Input, InputKind, Integrator, Lif, Network, NetworkError, Neuron, PerNeuron,
     Population, Probe, ProbeKind, RawCompartments, Weights,
@@ -50,7 +55,7 @@ pub use report::{
     hops, tile_position, Activity, ChipTotals, CoreTotals, EnergyEstimate, EnergyTable, InterChipRoute,
     PlacementLine, Report, ENERGY_SOURCE,
 };
-pub use spawn::{Growth, Live, SpawnReport};
+pub use spawn::{Growth, Live, SpawnReport, StepSpikes};
 pub use split::{piece_label, split_model, split_ranges};
 pub use utilization::{summary_lines, BlockLimits, BlockUtilization};
 pub use verify::{verify, verify_accounts, VerifiedCore, VerifyError};

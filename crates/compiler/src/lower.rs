@@ -192,6 +192,84 @@ fn parse_pes(rule: &str) -> Option<Result<(f64, f64), String>> {
     Some(Ok((lr, pre_tau)))
 }
 
+/// Largest `vmin_exp` of a raw population: `vmin = -(2^vmin_exp) + 1` must fit the 32-bit voltage
+/// clamp register the chip encodes (`chip::voltage_range_encodable`).
+pub const RAW_VMIN_EXP_MAX: u8 = 31;
+/// Largest `vmax_exp` of a raw population: `vmax = 2^(9 + 2 vmax_exp) - 1` has a 3-bit exponent.
+pub const RAW_VMAX_EXP_MAX: u8 = 7;
+/// `vmax = 2^(VMAX_EXP_BASE + 2 vmax_exp) - 1`.
+const VMAX_EXP_BASE: u32 = 9;
+
+/// The range checks of a raw population's fields that are fixed by the chip's register widths
+/// (the others depend on the chip config: [`check_network_limits`]). Without them a raw population
+/// would lower to an image the chip refuses.
+fn check_raw_encoding(label: &str, r: &crate::network::RawCompartments) -> Result<(), LowerError> {
+    let obj = || format!("population '{label}'");
+    let decay_max = chip::DECAY_MAX;
+    for (field, value) in [("decay_u", r.decay_u), ("decay_v", r.decay_v)] {
+        if value > decay_max {
+            return Err(lower_err(
+                obj(),
+                format!("{field} = {value} is out of range: allowed 0..={decay_max}"),
+            ));
+        }
+    }
+    if r.vmin_exp > RAW_VMIN_EXP_MAX {
+        return Err(lower_err(
+            obj(),
+            format!("vmin_exp = {} is out of range: allowed 0..={RAW_VMIN_EXP_MAX}", r.vmin_exp),
+        ));
+    }
+    if r.vmax_exp > RAW_VMAX_EXP_MAX {
+        return Err(lower_err(
+            obj(),
+            format!("vmax_exp = {} is out of range: allowed 0..={RAW_VMAX_EXP_MAX}", r.vmax_exp),
+        ));
+    }
+    Ok(())
+}
+
+/// The range checks of a network against the chip config's per-core limits, naming the object:
+/// a raw population's fields (threshold and bias mantissas, bias exponent, refractory delay) and
+/// every connection's synaptic delay.
+pub fn check_network_limits(net: &Network, limits: &chip::CoreLimits) -> Result<(), LowerError> {
+    for c in &net.connections {
+        if u32::from(c.delay) > limits.max_synaptic_delay {
+            return Err(lower_err(
+                format!("connection '{}'", c.label()),
+                format!(
+                    "delay = {} steps is out of range: allowed 0..={}",
+                    c.delay, limits.max_synaptic_delay
+                ),
+            ));
+        }
+    }
+    for p in &net.populations {
+        let Neuron::Raw(r) = &p.neuron else { continue };
+        check_raw_encoding(&p.label, r)?;
+        let obj = || format!("population '{}'", p.label);
+        let out = |field: &str, value: String, range: String| {
+            Err(lower_err(obj(), format!("{field} = {value} is out of range: allowed {range}")))
+        };
+        if r.vth_mant > limits.vth_mant_max {
+            return out("vth_mant", r.vth_mant.to_string(), format!("0..={}", limits.vth_mant_max));
+        }
+        if r.bias_mant.unsigned_abs() > limits.bias_mant_max {
+            let m = limits.bias_mant_max;
+            return out("bias_mant", r.bias_mant.to_string(), format!("-{m}..={m}"));
+        }
+        if u32::from(r.bias_exp) > limits.bias_exp_max {
+            return out("bias_exp", r.bias_exp.to_string(), format!("0..={}", limits.bias_exp_max));
+        }
+        let delay = u32::from(r.refract_delay);
+        if delay < limits.refract_delay_min || delay > limits.refract_delay_max {
+            let range = format!("{}..={} steps", limits.refract_delay_min, limits.refract_delay_max);
+            return out("refract_delay", delay.to_string(), range);
+        }
+    }
+    Ok(())
+}
+
 /// Lowers a network to blocks. Checks every reference and size, naming the object.
 pub fn lower(net: &Network) -> Result<Model, LowerError> {
     if !(net.dt > 0.0 && net.dt.is_finite()) {
@@ -326,6 +404,7 @@ pub fn lower(net: &Network) -> Result<Model, LowerError> {
                 tau_s: tau_s[i],
             }),
             (None, Neuron::Raw(r)) => {
+                check_raw_encoding(&p.label, r)?;
                 if constant_current[i] != 0.0 {
                     return Err(lower_err(
                         obj(),
@@ -342,8 +421,8 @@ pub fn lower(net: &Network) -> Result<Model, LowerError> {
                         bias_exp: vec![i32::from(r.bias_exp); n],
                         refract_delay: vec![i32::from(r.refract_delay); n],
                         enable_noise: vec![false; n],
-                        vmin: (-(1_i64 << r.vmin_exp.min(31)) + 1) as i32,
-                        vmax: ((1_i64 << (9 + 2 * u32::from(r.vmax_exp.min(7)))) - 1) as i32,
+                        vmin: (-(1_i64 << r.vmin_exp) + 1) as i32,
+                        vmax: ((1_i64 << (VMAX_EXP_BASE + 2 * u32::from(r.vmax_exp))) - 1) as i32,
                         noise_exp: 1,
                         noise_mant_offset: 0,
                         noise_at_membrane: 0,

@@ -9,6 +9,11 @@
 //! Every resource is checked against the allocator's accounts before the board is touched, so an
 //! exhausted board is reported as [`CompileError::ResourceExhausted`] (resource, needed, available,
 //! the object's label, the board's utilization) and keeps all its state.
+//!
+//! A spawned connection with a learning-engine rule is plastic from step t+1 on: its core gets
+//! the rule's learning profile (or reuses an equal one) and, for a reinforcement population, a
+//! channel that every compartment of that population feeds. Growing an existing block in place is
+//! `Live::grow` (module `grow`).
 
 use std::collections::HashMap;
 
@@ -18,8 +23,10 @@ use chip::{
 };
 use serde::Serialize;
 
-use crate::allocate::{chip_format, learning_key, AllocCheckpoint, Allocator, BlockNeeds, CoreAccount};
-use crate::block::Block;
+use crate::allocate::{
+    chip_format, engine_rule, learning_key, AllocCheckpoint, Allocator, BlockNeeds, CoreAccount,
+};
+use crate::block::{Block, Learning};
 use crate::compile::{
     alloc_error, compartment_params, discretize_model, entry_rows, utilization_text, CompileError, Compiled,
     CompiledInput, LearningSite, Placement, ResolvedProbe,
@@ -57,13 +64,21 @@ pub struct SpawnReport {
 pub struct Live {
     pub board: Board,
     pub compiled: Compiled,
-    net: Network,
-    slots: HashMap<CoreAddress, CoreSlot>,
-    population_of: HashMap<String, usize>,
-    input_of: HashMap<String, usize>,
-    blocks_of: HashMap<usize, Vec<usize>>,
+    pub(crate) net: Network,
+    pub(crate) slots: HashMap<CoreAddress, CoreSlot>,
+    pub(crate) population_of: HashMap<String, usize>,
+    pub(crate) input_of: HashMap<String, usize>,
+    pub(crate) blocks_of: HashMap<usize, Vec<usize>>,
+    /// Synapse entries appended to a grown (block, synapse) after its contiguous ones: the index
+    /// of its first appended entry and their board indices (see `Live::grow`).
+    pub(crate) appended_entries: HashMap<(usize, usize), (usize, Vec<u32>)>,
     /// Per core, (first compartment, block) in compartment order.
-    core_blocks: HashMap<CoreAddress, Vec<(u32, usize)>>,
+    pub(crate) core_blocks: HashMap<CoreAddress, Vec<(u32, usize)>>,
+    /// (core, reinforcement population label) -> that core's channel for it.
+    pub(crate) reward_channel_of: HashMap<(CoreAddress, String), u32>,
+    /// Channels created by the running growth whose reward outputs still have to be wired:
+    /// (core of the channel, channel, population label).
+    pending_rewards: Vec<(CoreAddress, u32, String)>,
 }
 
 fn invalid(object: impl Into<String>, message: impl Into<String>) -> CompileError {
@@ -101,7 +116,34 @@ impl Live {
         for v in core_blocks.values_mut() {
             v.sort_unstable();
         }
-        Ok(Live { board, compiled, net: net.clone(), slots, population_of, input_of, blocks_of, core_blocks })
+        // The channel each reinforcement population has on each core, read back from the
+        // compartments that send to it.
+        let mut reward_channel_of = HashMap::new();
+        for core in &compiled.image.cores {
+            let Some(blocks) = core_blocks.get(&core.address) else { continue };
+            for r in &core.reward_outputs {
+                let k = blocks.partition_point(|&(off, _)| off <= r.compartment.0);
+                if k == 0 {
+                    continue;
+                }
+                let population = compiled.origins[blocks[k - 1].1].population;
+                let label = compiled.population_labels[population].clone();
+                reward_channel_of.insert((r.core, label), r.channel.0);
+            }
+        }
+        Ok(Live {
+            board,
+            compiled,
+            net: net.clone(),
+            slots,
+            population_of,
+            input_of,
+            blocks_of,
+            appended_entries: HashMap::new(),
+            core_blocks,
+            reward_channel_of,
+            pending_rewards: Vec::new(),
+        })
     }
 
     /// The network as it is now (original plus every growth).
@@ -294,6 +336,13 @@ impl Live {
             } else {
                 old_pre_axons.push((inp.label.clone(), axons));
             }
+        }
+
+        // Learning-engine rules compile and name a reinforcement population that will exist,
+        // before anything changes.
+        for s in new_blocks.iter().flat_map(|b| &b.synapses).chain(old_block_synapses.iter().map(|(_, s)| s))
+        {
+            self.check_engine_rule(s, &new_pops)?;
         }
 
         // ---- Check everything against the accounts (journaled, so a failure changes nothing).
@@ -502,6 +551,7 @@ impl Live {
         for w in growth_warnings {
             self.compiled.warnings.push(w);
         }
+        self.wire_pending_rewards()?;
         let blocks = (base_block..base_block + n_new)
             .map(|bi| (self.compiled.blocks[bi].label.clone(), self.compiled.placements[bi].core))
             .collect();
@@ -610,30 +660,30 @@ impl Live {
     ) -> Result<(), CompileError> {
         let s = &b.synapses[si];
         let object = format!("block '{}' synapse '{}'", b.label, s.label);
-        let profile = match &s.learning {
-            Some(l) => {
+        // PES stays on the host (a static group; `learning_profile` numbers the core's host PES
+        // learners); a learning-engine rule gets (or reuses) a profile of the core and makes the
+        // group plastic, so the synapses learn from the next step on.
+        let (profile, engine_profile) = match &s.learning {
+            Some(l @ Learning::Pes(_)) => {
                 let key = learning_key(l);
-                let existing = self
-                    .compiled
-                    .learning
-                    .iter()
-                    .find(|x| x.core == address && learning_key(&x.learning) == key)
-                    .map(|x| x.learning_profile);
-                let next = self
-                    .compiled
-                    .learning
-                    .iter()
-                    .filter(|x| x.core == address)
-                    .map(|x| x.learning_profile + 1)
-                    .max()
-                    .unwrap_or(0);
-                Some(existing.unwrap_or(next))
+                let pes_sites = || {
+                    self.compiled
+                        .learning
+                        .iter()
+                        .filter(|x| x.core == address && matches!(x.learning, Learning::Pes(_)))
+                };
+                let existing =
+                    pes_sites().find(|x| learning_key(&x.learning) == key).map(|x| x.learning_profile);
+                let next = pes_sites().map(|x| x.learning_profile + 1).max().unwrap_or(0);
+                (Some(existing.unwrap_or(next)), None)
             }
-            None => None,
+            Some(Learning::Rule { rule, reinforcement }) => {
+                let p = self.engine_profile(slot, address, &s.label, rule, reinforcement.as_deref())?;
+                (Some(p), Some(p))
+            }
+            None => (None, None),
         };
-        // A running board takes no new learning profiles: spawned groups stay static and their
-        // rule is listed in `Compiled::learning` only.
-        let f = chip_format(s, None);
+        let f = chip_format(s, engine_profile);
         let img = self
             .board
             .core_image(slot)
@@ -675,7 +725,109 @@ impl Live {
     }
 }
 
-fn empty_compartments() -> crate::block::Compartments {
+impl Live {
+    /// A spawned learning-engine rule must compile and read r0/r1 only through a reinforcement
+    /// population that exists or is spawned with it (checked before the board changes).
+    fn check_engine_rule(
+        &self,
+        s: &crate::block::Synapse,
+        new_pops: &HashMap<&str, usize>,
+    ) -> Result<(), CompileError> {
+        let Some((rule, reinforcement)) = engine_rule(s) else { return Ok(()) };
+        let program = crate::learn::compile_rule(&s.label, rule, &self.compiled.spec.chip.learning)?;
+        match reinforcement {
+            Some(label) if !self.population_of.contains_key(label) && !new_pops.contains_key(label) => {
+                Err(invalid(
+                    format!("reinforcement channel '{label}'"),
+                    "names no population (a reward must be the spikes of a population on the chip)",
+                ))
+            }
+            None if crate::learn::reads_reward(&program) => Err(invalid(
+                format!("connection '{}'", s.label),
+                format!(
+                    "learning rule `{rule}` reads r0/r1 but the connection names no reinforcement channel"
+                ),
+            )),
+            _ => Ok(()),
+        }
+    }
+
+    /// The core's learning profile for `rule` (reading the core's channel of `reinforcement`),
+    /// added to the running core unless an equal profile is already there.
+    fn engine_profile(
+        &mut self,
+        slot: CoreSlot,
+        address: CoreAddress,
+        connection: &str,
+        rule: &str,
+        reinforcement: Option<&str>,
+    ) -> Result<u8, CompileError> {
+        let program = crate::learn::compile_rule(connection, rule, &self.compiled.spec.chip.learning)?;
+        let channel = match reinforcement {
+            None => 0,
+            Some(label) => match self.reward_channel_of.get(&(address, label.to_owned())) {
+                Some(&ch) => ch,
+                None => {
+                    let ch = self.board.add_reward_channel(slot).map_err(internal)?.0;
+                    self.reward_channel_of.insert((address, label.to_owned()), ch);
+                    self.pending_rewards.push((address, ch, label.to_owned()));
+                    ch
+                }
+            },
+        };
+        let profile = crate::learn::rule_profile(program, channel);
+        let img = self
+            .board
+            .core_image(slot)
+            .ok_or_else(|| CompileError::Internal(format!("core {address} is not on the board")))?;
+        match img.learning_profiles.iter().position(|p| *p == profile) {
+            Some(p) => Ok(p as u8),
+            None => self.board.add_learning_profile(slot, profile).map_err(internal),
+        }
+    }
+
+    /// Every compartment of a reinforcement population sends its spikes as r0 to the channels
+    /// created by the running growth.
+    fn wire_pending_rewards(&mut self) -> Result<(), CompileError> {
+        for (target, channel, label) in std::mem::take(&mut self.pending_rewards) {
+            let p = *self.population_of.get(&label).ok_or_else(|| {
+                CompileError::Internal(format!("reinforcement population '{label}' vanished"))
+            })?;
+            for bi in self.blocks_of[&p].clone() {
+                let pl = self.compiled.placements[bi];
+                let n = self.compiled.blocks[bi].compartments.len() as u32;
+                self.add_reward_outputs(
+                    pl.core,
+                    pl.compartment_offset..pl.compartment_offset + n,
+                    target,
+                    channel,
+                )?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Compartments `range` of core `source` send their spikes as r0 to `channel` of `target`.
+    pub(crate) fn add_reward_outputs(
+        &mut self,
+        source: CoreAddress,
+        range: std::ops::Range<u32>,
+        target: CoreAddress,
+        channel: u32,
+    ) -> Result<(), CompileError> {
+        let slot = self.slots[&source];
+        let outputs: Vec<chip::RewardOutput> = range
+            .map(|c| chip::RewardOutput {
+                compartment: CompartmentIdx(c),
+                core: target,
+                channel: chip::learning::RewardChannelIdx(channel),
+            })
+            .collect();
+        self.board.add_reward_outputs(slot, &outputs).map_err(internal)
+    }
+}
+
+pub(crate) fn empty_compartments() -> crate::block::Compartments {
     crate::block::Compartments {
         decay_u: Vec::new(),
         decay_v: Vec::new(),
@@ -692,7 +844,7 @@ fn empty_compartments() -> crate::block::Compartments {
     }
 }
 
-fn empty_needs(core: &CoreAccount, label: &str) -> BlockNeeds {
+pub(crate) fn empty_needs(core: &CoreAccount, label: &str) -> BlockNeeds {
     BlockNeeds {
         label: label.to_owned(),
         compartments: 0,

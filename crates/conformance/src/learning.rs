@@ -161,9 +161,7 @@ mod replay {
             }
         }
 
-        let n_pre = size(field(case, "n_pre")?, "n_pre")?;
-        let n_post = size(field(case, "n_post")?, "n_post")?;
-        let n_steps = size(field(case, "n_steps")?, "n_steps")?;
+        let CaseSizes { n_pre, n_post, n_steps } = case_sizes(case)?;
         let synapses = list(field(case, "synapses")?, "synapses")?;
         let mut pre_axon = Vec::new();
         let mut post_compartment = Vec::new();
@@ -332,9 +330,7 @@ mod replay {
             }
         }
 
-        let n_pre = size(field(case, "n_pre")?, "n_pre")?;
-        let n_post = size(field(case, "n_post")?, "n_post")?;
-        let n_steps = size(field(case, "n_steps")?, "n_steps")?;
+        let CaseSizes { n_pre, n_post, n_steps } = case_sizes(case)?;
         let w_init = int_matrix(field(case, "w_init")?, "w_init")?;
         let mut pre_axon = Vec::new();
         let mut post_compartment = Vec::new();
@@ -502,6 +498,45 @@ mod replay {
         }
         compare_epochs(case, &weights_per_epoch)?;
         Ok(vec!["rule".into(), "params".into(), "trajectory".into(), "weights".into()])
+    }
+
+    /// Most steps, pre or post neurons (each) and recorded values (steps × synapses, per recorded
+    /// variable) a learning case may declare: checked before anything is allocated from the sizes, so
+    /// that an edited case is an error rather than an out-of-memory abort. The visible cases use at
+    /// most a few hundred of each.
+    const MAX_CASE_STEPS: usize = 1 << 24;
+    const MAX_CASE_NEURONS: usize = 1 << 16;
+    const MAX_CASE_RECORD_CELLS: usize = 1 << 26;
+
+    struct CaseSizes {
+        n_pre: usize,
+        n_post: usize,
+        n_steps: usize,
+    }
+
+    fn case_sizes(case: &Value) -> Result<CaseSizes> {
+        let n_pre = size(field(case, "n_pre")?, "n_pre")?;
+        let n_post = size(field(case, "n_post")?, "n_post")?;
+        let n_steps = size(field(case, "n_steps")?, "n_steps")?;
+        if n_steps > MAX_CASE_STEPS {
+            return Err(format!(
+                "n_steps = {n_steps} is over this checker's limit of {MAX_CASE_STEPS} steps"
+            ));
+        }
+        for (key, n) in [("n_pre", n_pre), ("n_post", n_post)] {
+            if n > MAX_CASE_NEURONS {
+                return Err(format!(
+                    "{key} = {n} is over this checker's limit of {MAX_CASE_NEURONS} neurons"
+                ));
+            }
+        }
+        let cells = (n_pre * n_post).max(1).saturating_mul(n_steps);
+        if cells > MAX_CASE_RECORD_CELLS {
+            return Err(format!(
+                "n_pre × n_post × n_steps = {cells} recorded values is over this checker's limit of {MAX_CASE_RECORD_CELLS}"
+            ));
+        }
+        Ok(CaseSizes { n_pre, n_post, n_steps })
     }
 }
 

@@ -239,7 +239,76 @@ struct Built {
 }
 
 fn build(case: &Case) -> Result<Built, Stop> {
+    check_sizes(case).map_err(Stop::Fail)?;
     build_image(case).map_err(Stop::Fail)
+}
+
+/// Most steps a case may ask for. FORMAT.md sets no bound; a case is a recording, and one step's
+/// u, v and spike rows take at least a few bytes each, so no real case comes near this.
+const MAX_CASE_STEPS: u64 = 1 << 24;
+
+/// Most host spike sources (input neurons, summed over the inputs) a case may ask for: the input
+/// axons the emulator board gives a core ([`emulator_board`]).
+const MAX_CASE_INPUT_NEURONS: usize = 1 << 24;
+
+/// The sizes a case states, checked against its own recorded arrays and the limits above before
+/// anything is allocated from them: a hostile `n_steps` or `n_compartments` of 10^12 is a FAIL
+/// naming the limit, not an out-of-memory abort.
+fn check_sizes(case: &Case) -> Check<()> {
+    if case.n_steps > MAX_CASE_STEPS {
+        return Err(format!(
+            "n_steps = {} is over this checker's limit of {MAX_CASE_STEPS} steps",
+            case.n_steps
+        ));
+    }
+    let steps = case.n_steps as usize;
+    let e = &case.expected;
+    for (name, len) in [("u", e.u.len()), ("v", e.v.len()), ("spikes", e.spikes.len())] {
+        if len != steps {
+            return Err(mismatch(
+                format!("expected.{name} length (one row per step of n_steps)"),
+                steps,
+                len,
+            ));
+        }
+    }
+    let per_core = chip::CoreLimits::MAX_COMPARTMENTS_ENCODABLE as usize;
+    let mut stated = 0usize;
+    for (bi, b) in case.blocks.iter().enumerate() {
+        if b.n_compartments > per_core {
+            return Err(format!(
+                "block {bi} ({}) n_compartments = {} is over the limit of {per_core} compartments a core can encode",
+                b.label, b.n_compartments
+            ));
+        }
+        stated = stated.saturating_add(b.n_compartments);
+    }
+    let limit = case.blocks.len().saturating_mul(per_core);
+    if case.n_compartments > limit {
+        return Err(format!(
+            "n_compartments = {} is over the limit of {limit} ({} blocks of at most {per_core} compartments)",
+            case.n_compartments,
+            case.blocks.len()
+        ));
+    }
+    if case.n_compartments != stated {
+        return Err(mismatch(
+            "n_compartments (the sum of the blocks' n_compartments)",
+            stated,
+            case.n_compartments,
+        ));
+    }
+    let mut input_neurons = 0usize;
+    for (ii, input) in case.inputs.iter().enumerate() {
+        input_neurons = input_neurons.saturating_add(input.n_neurons);
+        if input_neurons > MAX_CASE_INPUT_NEURONS {
+            return Err(format!(
+                "input {ii} n_neurons = {} brings the inputs over this checker's limit of {MAX_CASE_INPUT_NEURONS} input neurons",
+                input.n_neurons
+            ));
+        }
+    }
+    Ok(())
 }
 
 fn pes_params(place: &str, s: &Synapse, l: &serde_json::Value) -> Check<(PesParams, usize)> {
@@ -528,7 +597,8 @@ fn build_image(case: &Case) -> Check<Built> {
                     ));
                 }
                 // Listed at t: delivered during step t + 1 (never, if that is past the end).
-                if let Some(list) = inputs_by_step.get_mut(*t as usize + 1) {
+                let delivered = usize::try_from(*t).ok().and_then(|t| t.checked_add(1));
+                if let Some(list) = delivered.and_then(|t| inputs_by_step.get_mut(t)) {
                     list.push(HostSourceIdx((first + s) as u32));
                 }
             }

@@ -73,7 +73,7 @@ pub trait InitialStateSource {
 /// Each component is `-0.05 + 0.1 * u` with `u = (next_u64 >> 11) * 2^-53`, the same formula numpy
 /// uses, but numpy's PCG64 is seeded through a `SeedSequence`, so the states are **not** numpy's:
 /// they are a faithful but different sample of the same distribution.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct PcgInitialStates {
     rng: Pcg64,
 }
@@ -113,7 +113,7 @@ impl InitialStateSource for PcgInitialStates {
 
 /// Replays a fixed list of initial states in order, whatever the seed; after the last one it starts
 /// over from the first. An empty list yields the all-zero state.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]
 pub struct ListedInitialStates {
     states: Vec<CartPoleState>,
     next: usize,
@@ -150,7 +150,7 @@ impl InitialStateSource for ListedInitialStates {
 /// Stepping after termination is allowed, as in gymnasium: the physics keeps integrating,
 /// `terminated` is recomputed at every step and the reward is 0.0 on every terminated step after the
 /// first one. `truncated` is `steps since reset >= max_steps`, independent of `terminated`.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct CartPole<S: InitialStateSource = PcgInitialStates> {
     state: CartPoleState,
     elapsed_steps: usize,

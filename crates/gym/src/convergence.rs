@@ -39,7 +39,7 @@ impl Convergence {
 }
 
 /// Follows both rules one return at a time, so agents and runners can react the moment a rule is met.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ConvergenceTracker {
     criteria: ConvergenceCriteria,
     recent: std::collections::VecDeque<f64>,

@@ -47,7 +47,7 @@ pub enum DiscretizerError {
 }
 
 /// Maps an observation to its [`StateLabel`] with TRAINING.md's exact expression.
-#[derive(Debug, Clone, PartialEq, Default)]
+#[derive(Debug, Clone, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct Discretizer {
     config: DiscretizerConfig,
 }

@@ -23,7 +23,7 @@ pub use cartpole::{
 pub use convergence::{convergence, Convergence, ConvergenceCriteria, ConvergenceRule, ConvergenceTracker};
 pub use discretize::{Discretizer, DiscretizerConfig, DiscretizerError, StateLabel, STATE_DIMS};
 pub use runner::{
-    run_episodes, run_episodes_observed, EpisodeRecord, RewardShaping, RunError, RunOptions, RunOutcome,
-    PAPER_FAILURE_REWARD,
+    run_episode_span, run_episodes, run_episodes_observed, EpisodeRecord, RewardShaping, RunError,
+    RunOptions, RunOutcome, SpanEnd, PAPER_FAILURE_REWARD,
 };
 pub use seeding::derive_seed;

@@ -128,28 +128,61 @@ pub fn run_episodes_observed<En: Env + ?Sized, A: Agent + ?Sized>(
 ) -> RunOutcome<A::Error> {
     let mut tracker = ConvergenceTracker::new(options.criteria);
     let mut episodes = Vec::with_capacity(options.episodes);
+    let end =
+        run_episode_span(env, agent, options, 0..options.episodes, &mut episodes, &mut tracker, on_episode);
+    let error = match end {
+        SpanEnd::Failed(e) => Some(e),
+        SpanEnd::Continue | SpanEnd::Converged => None,
+    };
+    RunOutcome { episodes, convergence: tracker.found(), error }
+}
+
+/// How a span of episodes ended.
+#[derive(Debug)]
+pub enum SpanEnd<E: std::error::Error + 'static> {
+    /// Every episode of the span ran; the run may go on.
+    Continue,
+    /// `options.stop_at_convergence` was met: the run is over.
+    Converged,
+    /// The agent failed: the run is over, with every finished episode kept.
+    Failed(RunError<E>),
+}
+
+/// Runs episodes `span` of the run `options` describes, appending to `episodes` and feeding
+/// `tracker`: the loop of [`run_episodes_observed`] cut into pieces, so that a caller can save the
+/// agent and environment between spans (checkpoints) and continue later. Running `0..a` then `a..b`
+/// with the same env, agent and tracker is exactly running `0..b`. The environment is reseeded only
+/// at episode 0.
+pub fn run_episode_span<En: Env + ?Sized, A: Agent + ?Sized>(
+    env: &mut En,
+    agent: &mut A,
+    options: &RunOptions,
+    span: std::ops::Range<usize>,
+    episodes: &mut Vec<EpisodeRecord>,
+    tracker: &mut ConvergenceTracker,
+    on_episode: &mut dyn FnMut(&EpisodeRecord),
+) -> SpanEnd<A::Error> {
     let n_actions = env.n_actions();
-    let mut error = None;
-    'episodes: for episode in 0..options.episodes {
+    'episodes: for episode in span {
         let mut obs = env.reset(if episode == 0 { Some(options.seed) } else { None });
         let agent_error = |step, source| RunError::Agent { episode, step, source };
         if let Err(e) = agent.begin_episode(episode, &obs) {
-            error = Some(agent_error(0, e));
-            break;
+            return SpanEnd::Failed(agent_error(0, e));
         }
         let mut episode_return = 0.0;
         let mut steps = 0;
         let (terminated, truncated) = loop {
             let action = match agent.act(&obs) {
                 Ok(a) => a,
-                Err(e) => {
-                    error = Some(agent_error(steps, e));
-                    break 'episodes;
-                }
+                Err(e) => return SpanEnd::Failed(agent_error(steps, e)),
             };
             if action >= n_actions {
-                error = Some(RunError::ActionOutOfRange { episode, step: steps, action, n_actions });
-                break 'episodes;
+                return SpanEnd::Failed(RunError::ActionOutOfRange {
+                    episode,
+                    step: steps,
+                    action,
+                    n_actions,
+                });
             }
             let step = env.step(action);
             steps += 1;
@@ -163,8 +196,7 @@ pub fn run_episodes_observed<En: Env + ?Sized, A: Agent + ?Sized>(
                 truncated: step.truncated,
             };
             if let Err(e) = agent.learn(&transition) {
-                error = Some(agent_error(steps - 1, e));
-                break 'episodes;
+                return SpanEnd::Failed(agent_error(steps - 1, e));
             }
             obs = step.obs;
             if step.terminated || step.truncated {
@@ -172,8 +204,7 @@ pub fn run_episodes_observed<En: Env + ?Sized, A: Agent + ?Sized>(
             }
         };
         if let Err(e) = agent.end_episode(episode, episode_return) {
-            error = Some(agent_error(steps, e));
-            break;
+            return SpanEnd::Failed(agent_error(steps, e));
         }
         let record = EpisodeRecord { episode, episode_return, steps, terminated, truncated };
         on_episode(&record);
@@ -181,11 +212,14 @@ pub fn run_episodes_observed<En: Env + ?Sized, A: Agent + ?Sized>(
         let found = tracker.push(episode_return);
         if let Some(rule) = options.stop_at_convergence {
             if found.episode(rule).is_some() {
-                break;
+                break 'episodes;
             }
         }
     }
-    RunOutcome { episodes, convergence: tracker.found(), error }
+    match options.stop_at_convergence {
+        Some(rule) if tracker.found().episode(rule).is_some() => SpanEnd::Converged,
+        _ => SpanEnd::Continue,
+    }
 }
 
 #[cfg(test)]

@@ -33,7 +33,7 @@ pub struct PlasticSynapses<'a> {
 }
 
 /// How many of each thing the engine keeps state for.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 pub struct EngineShape {
     pub n_axons: usize,
     pub n_compartments: usize,
@@ -44,7 +44,7 @@ pub struct EngineShape {
 
 /// Per-neuron traces of one side (pre: x1 x2 per axon; post: y1 y2 y3 per compartment; reward:
 /// r1 per channel) and the within-epoch time of each owner's last spike.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 struct TraceBank {
     rules: Vec<TraceRule>,
     /// Index into `rules` of each `TraceKind`, if enabled.
@@ -54,9 +54,17 @@ struct TraceBank {
     values: Vec<u8>,
     /// 0 = no spike this epoch.
     last_spike: Vec<u8>,
-    /// `[(owner * rules.len() + k) * (t_epoch + 1) + h]`, rebuilt at each learning phase.
+    /// `[(owner * rules.len() + k) * (t_epoch + 1) + h]`, rebuilt at each learning phase. Only the
+    /// rows of the owners in `rebuilt` can be nonzero; every other row reads 0.
     history: Vec<u8>,
     history_len: usize,
+    /// Owners that spiked in the running epoch, in first-spike order.
+    spiked: Vec<u32>,
+    /// Owners whose values may be nonzero; `listed[owner]` keeps the list free of duplicates.
+    live: Vec<u32>,
+    listed: Vec<bool>,
+    /// The owners whose history the last rebuild wrote, ascending.
+    rebuilt: Vec<u32>,
 }
 
 impl TraceBank {
@@ -82,6 +90,18 @@ impl TraceBank {
             history_len,
             rules,
             slot_of,
+            spiked: Vec::new(),
+            live: Vec::new(),
+            listed: vec![false; n_owners],
+            rebuilt: Vec::new(),
+        }
+    }
+
+    /// `owner`'s values may have become nonzero outside a rebuild.
+    fn mark_live(&mut self, owner: usize) {
+        if !self.listed[owner] {
+            self.listed[owner] = true;
+            self.live.push(owner as u32);
         }
     }
 
@@ -94,22 +114,39 @@ impl TraceBank {
                 let v = &mut self.values[owner * n + k];
                 *v = rule.impulse.add_to(*v, site, rng);
             }
+            self.mark_live(owner);
+        } else {
+            self.spiked.push(owner as u32);
         }
         self.last_spike[owner] = time as u8;
     }
 
     /// Rebuilds `H[0..=T]` for every owner and trace: decay, then the impulse at the last spike.
+    /// Only owners with a nonzero trace or a spike are visited, in ascending order: the others
+    /// stay exactly 0 and would draw nothing, so the draws are those of a scan over all owners.
     fn rebuild_history(&mut self, rng: &mut dyn LearningRandomness) {
         let n = self.rules.len();
         let len = self.history_len;
-        for owner in 0..self.n_owners {
+        if n == 0 {
+            return;
+        }
+        for &owner in &self.rebuilt {
+            let base = owner as usize * n * len;
+            self.history[base..base + n * len].fill(0);
+        }
+        let mut owners = std::mem::take(&mut self.rebuilt);
+        owners.clear();
+        owners.extend_from_slice(&self.live);
+        owners.extend(self.spiked.iter().copied().filter(|&o| !self.listed[o as usize]));
+        owners.sort_unstable();
+        for &owner in &owners {
+            let owner = owner as usize;
             let spike = usize::from(self.last_spike[owner]);
             for (k, rule) in self.rules.iter().enumerate() {
                 let base = (owner * n + k) * len;
                 let mut v = self.values[owner * n + k];
                 if v == 0 && spike == 0 {
                     // A zero trace decays to exactly zero: no fraction, so no carry to draw.
-                    self.history[base..base + len].fill(0);
                     continue;
                 }
                 self.history[base] = v;
@@ -122,6 +159,7 @@ impl TraceBank {
                 }
             }
         }
+        self.rebuilt = owners;
     }
 
     fn at(&self, kind: TraceKind, owner: usize, h: usize) -> i64 {
@@ -131,16 +169,35 @@ impl TraceBank {
         }
     }
 
-    /// Values become `H[T]`; spike times reset.
+    /// Values become `H[T]`; spike times reset. Afterwards `live` lists exactly the owners with
+    /// a nonzero value.
     fn commit(&mut self, write_values: bool) {
         let n = self.rules.len();
         let len = self.history_len;
         if write_values {
-            for i in 0..self.n_owners * n {
-                self.values[i] = self.history[i * len + len - 1];
+            for &owner in &self.rebuilt {
+                let owner = owner as usize;
+                for k in 0..n {
+                    let i = owner * n + k;
+                    self.values[i] = self.history[i * len + len - 1];
+                }
             }
         }
-        self.last_spike.iter_mut().for_each(|t| *t = 0);
+        for &owner in &self.spiked {
+            self.last_spike[owner as usize] = 0;
+        }
+        self.spiked.clear();
+        for &owner in &self.live {
+            self.listed[owner as usize] = false;
+        }
+        self.live.clear();
+        for &owner in &self.rebuilt {
+            let o = owner as usize;
+            if self.values[o * n..(o + 1) * n].iter().any(|&v| v != 0) && !self.listed[o] {
+                self.listed[o] = true;
+                self.live.push(owner);
+            }
+        }
     }
 
     fn value(&self, kind: TraceKind, owner: usize) -> Option<u8> {
@@ -150,7 +207,7 @@ impl TraceBank {
 }
 
 /// What a per-synapse profile's rule saw at the last step (brian2-loihi's `*_seen` arrays).
-#[derive(Debug, Clone, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct SeenRecord {
     pub x0: Vec<bool>,
     pub y0: Vec<bool>,
@@ -166,7 +223,7 @@ impl SeenRecord {
 }
 
 /// Per-synapse trace state (brian2-loihi).
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 struct SynapseTraces {
     pre_spiked: Vec<bool>,
     post_spiked: Vec<bool>,
@@ -175,8 +232,214 @@ struct SynapseTraces {
     seen: SeenRecord,
 }
 
+/// What must have happened in an epoch for one product to be nonzero: its dependency, and the
+/// bare 1-bit spike factors (`x0`, `y0`, `r0` without an offset) that multiply it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+struct ProductGate {
+    needs_pre_spike: bool,
+    needs_post_spike: bool,
+    needs_reward_spike: bool,
+    /// `uK`: nonzero only in the epochs where the counter is a multiple of 2^K.
+    time_dependency: Option<usize>,
+}
+
+impl ProductGate {
+    fn of(product: &microcode::Product) -> Self {
+        let bare =
+            |variable: Variable| product.factors.iter().any(|f| f.variable == variable && f.offset == 0);
+        ProductGate {
+            needs_pre_spike: product.dependency == Dependency::X0 || bare(Variable::X0),
+            needs_post_spike: product.dependency == Dependency::Y0 || bare(Variable::Y0),
+            needs_reward_spike: bare(Variable::R0),
+            time_dependency: match product.dependency {
+                Dependency::U(k) => Some(usize::from(k)),
+                _ => None,
+            },
+        }
+    }
+
+    /// The distinct gates of a program's products (their order does not matter: they only mark
+    /// candidate synapses).
+    fn of_program(program: &microcode::Program) -> Vec<Self> {
+        let mut gates: Vec<Self> = Vec::new();
+        for product in program.rules().flat_map(|r| r.products.iter()) {
+            let gate = Self::of(product);
+            if !gates.contains(&gate) {
+                gates.push(gate);
+            }
+        }
+        gates
+    }
+}
+
+/// The plastic synapses by pre and by post neuron, so that a learning phase finds the synapses
+/// that can change from the neurons that spiked instead of scanning every synapse.
+#[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]
+struct SynapseIndex {
+    bound: bool,
+    pre_axon: Vec<AxonIdx>,
+    post_compartment: Vec<CompartmentIdx>,
+    /// Synapses of pre index `a`: `by_pre[pre_start[a]..pre_start[a + 1]]`, ascending.
+    pre_start: Vec<u32>,
+    by_pre: Vec<u32>,
+    /// Synapses of compartment `c`: `by_post[post_start[c]..post_start[c + 1]]`, ascending.
+    post_start: Vec<u32>,
+    by_post: Vec<u32>,
+    /// One bit per synapse: a candidate of the running learning phase (all clear between phases).
+    marks: Vec<u64>,
+}
+
+/// Bits per word of [`SynapseIndex::marks`].
+const MARK_WORD_BITS: usize = u64::BITS as usize;
+
+/// Owners' synapse lists in compressed-row form; within an owner, synapses stay ascending.
+fn group_by_owner(owner_of: impl Iterator<Item = usize> + Clone, n_owners: usize) -> (Vec<u32>, Vec<u32>) {
+    let mut start = vec![0u32; n_owners + 1];
+    for o in owner_of.clone() {
+        start[o + 1] += 1;
+    }
+    for i in 0..n_owners {
+        start[i + 1] += start[i];
+    }
+    let mut next = start.clone();
+    let mut list = vec![0u32; start[n_owners] as usize];
+    for (s, o) in owner_of.enumerate() {
+        list[next[o] as usize] = s as u32;
+        next[o] += 1;
+    }
+    (start, list)
+}
+
+impl SynapseIndex {
+    /// Indices must already be checked against the engine's shape.
+    fn build(
+        pre_axon: &[AxonIdx],
+        post_compartment: &[CompartmentIdx],
+        n_axons: usize,
+        n_compartments: usize,
+    ) -> Self {
+        let (pre_start, by_pre) = group_by_owner(pre_axon.iter().map(|a| a.index()), n_axons);
+        let (post_start, by_post) =
+            group_by_owner(post_compartment.iter().map(|c| c.index()), n_compartments);
+        SynapseIndex {
+            bound: true,
+            pre_axon: pre_axon.to_vec(),
+            post_compartment: post_compartment.to_vec(),
+            pre_start,
+            by_pre,
+            post_start,
+            by_post,
+            marks: vec![0; pre_axon.len().div_ceil(MARK_WORD_BITS)],
+        }
+    }
+
+    fn matches(&self, pre_axon: &[AxonIdx], post_compartment: &[CompartmentIdx]) -> bool {
+        self.bound && self.pre_axon == pre_axon && self.post_compartment == post_compartment
+    }
+
+    fn len(&self) -> usize {
+        self.pre_axon.len()
+    }
+
+    fn of_pre(&self, axon: u32) -> &[u32] {
+        let a = axon as usize;
+        &self.by_pre[self.pre_start[a] as usize..self.pre_start[a + 1] as usize]
+    }
+
+    fn of_post(&self, compartment: u32) -> &[u32] {
+        let c = compartment as usize;
+        &self.by_post[self.post_start[c] as usize..self.post_start[c + 1] as usize]
+    }
+}
+
+/// One factor of a [`FixedProduct`]: `clip(var + C, lo, hi)`, or its sign.
+#[derive(Debug, Clone, Copy, serde::Serialize, serde::Deserialize)]
+struct FixedFactor {
+    variable: Variable,
+    offset: i64,
+    sign: bool,
+    lo: i64,
+    hi: i64,
+}
+
+/// A product prepared for the fixed-point multiply-accumulate: the clips and shifts of
+/// [`product_fixed`] worked out once per engine instead of once per synapse.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+struct FixedProduct {
+    dependency: Dependency,
+    mantissa: i64,
+    overflow_shift: u32,
+    /// `exponent + 7`: a left shift (capped at 40) when >= 0, else a right shift (capped at 63).
+    exponent_shift: i32,
+    factors: Vec<FixedFactor>,
+}
+
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+struct FixedRule {
+    target: RuleTarget,
+    products: Vec<FixedProduct>,
+}
+
+impl FixedRule {
+    /// The program's rules in [`RuleTarget::ALL`] order.
+    fn of_program(program: &microcode::Program, mantissa_bits: u32) -> Vec<Self> {
+        RuleTarget::ALL
+            .into_iter()
+            .filter_map(|target| program.rule(target).map(|rule| (target, rule)))
+            .map(|(target, rule)| FixedRule {
+                target,
+                products: rule
+                    .products
+                    .iter()
+                    .map(|p| FixedProduct {
+                        dependency: p.dependency,
+                        mantissa: i64::from(p.mantissa),
+                        overflow_shift: (p.factor_width_bits() + mantissa_bits)
+                            .saturating_sub(super::evaluate::ACCUMULATOR_BITS),
+                        exponent_shift: i32::from(p.exponent) + ACCUMULATOR_FRACTION_BITS as i32,
+                        factors: p
+                            .factors
+                            .iter()
+                            .map(|f| {
+                                let width = f.variable.width_bits();
+                                FixedFactor {
+                                    variable: f.variable,
+                                    offset: i64::from(f.offset),
+                                    sign: f.kind == microcode::FactorKind::Sign,
+                                    lo: -(1i64 << width),
+                                    hi: (1i64 << width) - 1,
+                                }
+                            })
+                            .collect(),
+                    })
+                    .collect(),
+            })
+            .collect()
+    }
+}
+
+/// Which synapses a learning phase evaluates.
+enum Candidates {
+    /// A product needs no spike this epoch (an active `uK` without spike factors): all of them.
+    All,
+    /// The marked synapses, whose marks lie in words `first_word..end_word`.
+    Marked {
+        first_word: usize,
+        end_word: usize,
+    },
+    None,
+}
+
+/// What every synapse of one learning phase reads besides its own variables.
+struct EpochInputs {
+    t_epoch: usize,
+    time_dependencies: [bool; 10],
+    reward_spiked: bool,
+    reward_trace: i64,
+}
+
 /// The learning engine of one learning profile on one core.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct LearningEngine {
     profile: LearningProfile,
     strategies: Strategies,
@@ -188,8 +451,17 @@ pub struct LearningEngine {
     /// Host-set r1 for the current epoch (a documented departure from Loihi 1).
     graded_reward: Vec<Option<u8>>,
     per_synapse: Option<SynapseTraces>,
+    /// The distinct spike/time requirements of the program's products.
+    gates: Vec<ProductGate>,
+    /// The rules prepared for the fixed-point datapath (empty under f64 evaluation).
+    fixed_rules: Vec<FixedRule>,
+    /// The synapse view's layout, bound once by the chip or checked against each view.
+    index: SynapseIndex,
     /// Synapses whose rules ran in the last `end_step` (skipped, gated-off synapses not counted).
     last_updates: u64,
+    /// Tests: evaluate every synapse at every epoch end (the reference the index must match).
+    #[cfg(test)]
+    pub(super) full_scan: bool,
 }
 
 impl LearningEngine {
@@ -245,6 +517,16 @@ impl LearningEngine {
             graded_reward: vec![None; shape.n_reward_channels],
             clock: EpochClock::new(u32::from(profile.t_epoch)),
             per_synapse,
+            gates: ProductGate::of_program(&profile.program),
+            fixed_rules: match strategies.evaluation {
+                Evaluation::FixedPoint { mantissa_bits_in_shift } => {
+                    FixedRule::of_program(&profile.program, mantissa_bits_in_shift)
+                }
+                Evaluation::Float64 => Vec::new(),
+            },
+            index: SynapseIndex::default(),
+            #[cfg(test)]
+            full_scan: false,
             profile,
             strategies,
             shape,
@@ -366,6 +648,7 @@ impl LearningEngine {
         if let Some(k) = self.post.slot_of[kind.slot()] {
             let n = self.post.rules.len();
             self.post.values[compartment * n + k] = value.min(TRACE_MAX);
+            self.post.mark_live(compartment);
         }
         Ok(())
     }
@@ -387,7 +670,8 @@ impl LearningEngine {
         self.per_synapse.as_ref().map(|t| &t.seen)
     }
 
-    fn check_view(&self, synapses: &PlasticSynapses<'_>) -> Result<(), LearningError> {
+    /// The lengths of a view's arrays (O(1)).
+    fn check_view_lengths(&self, synapses: &PlasticSynapses<'_>) -> Result<(), LearningError> {
         let n = synapses.weight_mant.len();
         let mismatch = |what, got| Err(LearningError::SynapseViewMismatch { what, got, expected: n });
         if synapses.pre_axon.len() != n {
@@ -406,21 +690,84 @@ impl LearningEngine {
         if self.per_synapse.is_some() && n != self.shape.n_synapses {
             return mismatch("per-synapse trace table", self.shape.n_synapses);
         }
-        for (&a, &c) in synapses.pre_axon.iter().zip(synapses.post_compartment.iter()) {
+        Ok(())
+    }
+
+    fn check_view_indices(
+        &self,
+        pre_axon: &[AxonIdx],
+        post_compartment: &[CompartmentIdx],
+    ) -> Result<(), LearningError> {
+        for (&a, &c) in pre_axon.iter().zip(post_compartment.iter()) {
             Self::check("synapse pre axon", a.index(), self.shape.n_axons)?;
             Self::check("synapse post compartment", c.index(), self.shape.n_compartments)?;
         }
         Ok(())
     }
 
+    /// Binds the layout of the synapse views the engine will be given (pre index and post
+    /// compartment of each plastic synapse), checked against the engine's shape. The chip binds
+    /// its layout once and then calls [`LearningEngine::end_step_bound`], which costs only what
+    /// the epoch's spikes make necessary.
+    pub fn bind_synapses(
+        &mut self,
+        pre_axon: &[AxonIdx],
+        post_compartment: &[CompartmentIdx],
+    ) -> Result<(), LearningError> {
+        if pre_axon.len() != post_compartment.len() {
+            return Err(LearningError::SynapseViewMismatch {
+                what: "post_compartment",
+                got: post_compartment.len(),
+                expected: pre_axon.len(),
+            });
+        }
+        self.check_view_indices(pre_axon, post_compartment)?;
+        self.index =
+            SynapseIndex::build(pre_axon, post_compartment, self.shape.n_axons, self.shape.n_compartments);
+        Ok(())
+    }
+
     /// Ends the running step: a learning phase if it ends an epoch, then the clock advances.
-    /// Returns whether learning ran.
+    /// Returns whether learning ran. The view is checked in full (O(synapses)); a view with a new
+    /// layout is indexed anew.
     pub fn end_step(
         &mut self,
         synapses: &mut PlasticSynapses<'_>,
         rng: &mut dyn LearningRandomness,
     ) -> Result<bool, LearningError> {
-        self.check_view(synapses)?;
+        self.check_view_lengths(synapses)?;
+        self.check_view_indices(synapses.pre_axon, synapses.post_compartment)?;
+        if self.per_synapse.is_none() && !self.index.matches(synapses.pre_axon, synapses.post_compartment) {
+            self.bind_synapses(synapses.pre_axon, synapses.post_compartment)?;
+        }
+        Ok(self.run_end_step(synapses, rng))
+    }
+
+    /// [`LearningEngine::end_step`] for a view with the layout of the last
+    /// [`LearningEngine::bind_synapses`]: only the lengths are checked, and the view's
+    /// `pre_axon`/`post_compartment` are not read (the bound copies are).
+    pub fn end_step_bound(
+        &mut self,
+        synapses: &mut PlasticSynapses<'_>,
+        rng: &mut dyn LearningRandomness,
+    ) -> Result<bool, LearningError> {
+        self.check_view_lengths(synapses)?;
+        if self.per_synapse.is_some() {
+            self.check_view_indices(synapses.pre_axon, synapses.post_compartment)?;
+        } else if !self.index.bound || self.index.len() != synapses.weight_mant.len() {
+            return Err(LearningError::SynapseViewMismatch {
+                what: "bound synapse layout",
+                got: synapses.weight_mant.len(),
+                expected: self.index.len(),
+            });
+        }
+        debug_assert!(
+            self.per_synapse.is_some() || self.index.matches(synapses.pre_axon, synapses.post_compartment)
+        );
+        Ok(self.run_end_step(synapses, rng))
+    }
+
+    fn run_end_step(&mut self, synapses: &mut PlasticSynapses<'_>, rng: &mut dyn LearningRandomness) -> bool {
         self.last_updates = 0;
         let ran = if self.per_synapse.is_some() {
             self.per_synapse_step(synapses, rng);
@@ -432,7 +779,7 @@ impl LearningEngine {
             false
         };
         self.clock.advance();
-        Ok(ran)
+        ran
     }
 
     /// Ends a step that ends no epoch of a per-neuron profile (what [`LearningEngine::end_step`]
@@ -468,89 +815,43 @@ impl LearningEngine {
     }
 
     fn learning_phase(&mut self, synapses: &mut PlasticSynapses<'_>, rng: &mut dyn LearningRandomness) {
-        let t_epoch = usize::from(self.profile.t_epoch);
         self.pre.rebuild_history(rng);
         self.post.rebuild_history(rng);
         self.reward.rebuild_history(rng);
-        let u = self.time_dependencies();
+        let t_epoch = usize::from(self.profile.t_epoch);
         let channel = self.profile.reward_channel.index();
-        let reward_spiked = self.reward.last_spike.get(channel).is_some_and(|&t| t > 0);
-        let reward_trace = match self.graded_reward.get(channel).copied().flatten() {
-            Some(graded) => i64::from(graded),
-            None if channel < self.reward.n_owners => self.reward.at(TraceKind::R1, channel, t_epoch),
-            None => 0,
+        let inputs = EpochInputs {
+            t_epoch,
+            time_dependencies: self.time_dependencies(),
+            reward_spiked: self.reward.last_spike.get(channel).is_some_and(|&t| t > 0),
+            reward_trace: match self.graded_reward.get(channel).copied().flatten() {
+                Some(graded) => i64::from(graded),
+                None if channel < self.reward.n_owners => self.reward.at(TraceKind::R1, channel, t_epoch),
+                None => 0,
+            },
         };
-        let any_time_dependency = self.profile.program.rules().any(|r| {
-            r.products.iter().any(|p| matches!(p.dependency, Dependency::U(k) if u[usize::from(k)]))
-        });
-        for s in 0..synapses.weight_mant.len() {
-            let pre = synapses.pre_axon[s].index();
-            let post = synapses.post_compartment[s].index();
-            let tx = usize::from(self.pre.last_spike[pre]);
-            let ty = usize::from(self.post.last_spike[post]);
-            if tx == 0 && ty == 0 && !any_time_dependency {
-                // Every product is gated off: the variables stay as they are.
-                continue;
-            }
-            self.last_updates += 1;
-            let current = SynapticValues::read(synapses, s);
-            let pre_bank = &self.pre;
-            let post_bank = &self.post;
-            let dependency = |d: Dependency| -> i64 {
-                match d {
-                    Dependency::X0 => i64::from(tx > 0),
-                    Dependency::Y0 => i64::from(ty > 0),
-                    Dependency::U(k) => i64::from(u[usize::from(k)]),
+        // Synapses are evaluated in ascending order whichever way they are found, so the
+        // stochastic-rounding draws come in the order of a scan over all synapses; a synapse none
+        // of whose products can be nonzero is left alone and draws nothing.
+        match self.mark_candidates(&inputs) {
+            Candidates::All => {
+                for s in 0..synapses.weight_mant.len() {
+                    self.evaluate_synapse(s, synapses, &inputs, rng);
                 }
-            };
-            let value_at = |h: usize| {
-                move |v: Variable| -> i64 {
-                    match v {
-                        Variable::X0 => i64::from(tx > 0),
-                        Variable::Y0 => i64::from(ty > 0),
-                        Variable::X1 => pre_bank.at(TraceKind::X1, pre, h),
-                        Variable::X2 => pre_bank.at(TraceKind::X2, pre, h),
-                        Variable::Y1 => post_bank.at(TraceKind::Y1, post, h),
-                        Variable::Y2 => post_bank.at(TraceKind::Y2, post, h),
-                        Variable::Y3 => post_bank.at(TraceKind::Y3, post, h),
-                        Variable::R0 => i64::from(reward_spiked),
-                        Variable::R1 => reward_trace,
-                        Variable::W => i64::from(current.weight),
-                        Variable::D => i64::from(current.delay),
-                        Variable::T => i64::from(current.tag),
+            }
+            Candidates::Marked { first_word, end_word } => {
+                let mut marks = std::mem::take(&mut self.index.marks);
+                for (w, word) in marks.iter_mut().enumerate().take(end_word).skip(first_word) {
+                    let mut bits = std::mem::take(word);
+                    while bits != 0 {
+                        let s = w * MARK_WORD_BITS + bits.trailing_zeros() as usize;
+                        bits &= bits - 1;
+                        self.evaluate_synapse(s, synapses, &inputs, rng);
                     }
                 }
-            };
-            // A factor sees the traces at its product's dependency time.
-            let at_pre = value_at(tx);
-            let at_post = value_at(ty);
-            let at_end = value_at(t_epoch);
-            let value = |product_dependency: Dependency, v: Variable| match product_dependency {
-                Dependency::X0 => at_pre(v),
-                Dependency::Y0 => at_post(v),
-                Dependency::U(_) => at_end(v),
-            };
-            let mut updated = current;
-            for target in RuleTarget::ALL {
-                let Some(rule) = self.profile.program.rule(target) else { continue };
-                let var = current.get(target);
-                let acc = match self.strategies.evaluation {
-                    Evaluation::FixedPoint { mantissa_bits_in_shift } => {
-                        accumulate_by_dependency(rule, var, &dependency, &value, mantissa_bits_in_shift)
-                    }
-                    Evaluation::Float64 => {
-                        // Float evaluation then fixed rounding is not a configuration any profile uses,
-                        // but it is well defined: the double is the change in variable units.
-                        let change = rule_f64_by_dependency(rule, &dependency, &value);
-                        let rounded = round_away_then_truncate(change, 1, target, s, rng);
-                        self.write_target(&mut updated, target, var + rounded);
-                        continue;
-                    }
-                };
-                let new_value = self.round_accumulator(acc, target, s, rng);
-                self.write_target(&mut updated, target, new_value);
+                self.index.marks = marks;
             }
-            updated.write(synapses, s);
+            Candidates::None => {}
         }
         self.pre.commit(true);
         self.post.commit(!self.profile.post_traces_external);
@@ -558,7 +859,208 @@ impl LearningEngine {
         self.graded_reward.iter_mut().for_each(|g| *g = None);
     }
 
+    /// Marks the synapses some product of which can be nonzero this epoch, found from the
+    /// neurons that spiked (a product gated by both a pre and a post spike walks the smaller side).
+    fn mark_candidates(&mut self, inputs: &EpochInputs) -> Candidates {
+        #[cfg(test)]
+        if self.full_scan {
+            return Candidates::All;
+        }
+        let mut marks = std::mem::take(&mut self.index.marks);
+        let (index, pre, post) = (&self.index, &self.pre, &self.post);
+        let (mut first_word, mut end_word) = (usize::MAX, 0);
+        let mut mark = |s: u32| {
+            let w = s as usize / MARK_WORD_BITS;
+            marks[w] |= 1u64 << (s as usize % MARK_WORD_BITS);
+            first_word = first_word.min(w);
+            end_word = end_word.max(w + 1);
+        };
+        let mut all = false;
+        for gate in &self.gates {
+            if gate.time_dependency.is_some_and(|k| !inputs.time_dependencies[k])
+                || (gate.needs_reward_spike && !inputs.reward_spiked)
+            {
+                continue;
+            }
+            match (gate.needs_pre_spike, gate.needs_post_spike) {
+                (false, false) => {
+                    all = true;
+                    break;
+                }
+                (true, false) => {
+                    for &a in &pre.spiked {
+                        index.of_pre(a).iter().for_each(|&s| mark(s));
+                    }
+                }
+                (false, true) => {
+                    for &c in &post.spiked {
+                        index.of_post(c).iter().for_each(|&s| mark(s));
+                    }
+                }
+                (true, true) => {
+                    let pre_side: usize = pre.spiked.iter().map(|&a| index.of_pre(a).len()).sum();
+                    let post_side: usize = post.spiked.iter().map(|&c| index.of_post(c).len()).sum();
+                    if pre_side <= post_side {
+                        for &a in &pre.spiked {
+                            for &s in index.of_pre(a) {
+                                if post.last_spike[index.post_compartment[s as usize].index()] > 0 {
+                                    mark(s);
+                                }
+                            }
+                        }
+                    } else {
+                        for &c in &post.spiked {
+                            for &s in index.of_post(c) {
+                                if pre.last_spike[index.pre_axon[s as usize].index()] > 0 {
+                                    mark(s);
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        if all {
+            // Nothing is left marked: every synapse is evaluated in order.
+            if first_word < end_word {
+                marks[first_word..end_word].fill(0);
+            }
+            self.index.marks = marks;
+            return Candidates::All;
+        }
+        self.index.marks = marks;
+        if first_word < end_word {
+            Candidates::Marked { first_word, end_word }
+        } else {
+            Candidates::None
+        }
+    }
+
+    /// Runs every rule on synapse `s` and writes the results.
+    fn evaluate_synapse(
+        &mut self,
+        s: usize,
+        synapses: &mut PlasticSynapses<'_>,
+        inputs: &EpochInputs,
+        rng: &mut dyn LearningRandomness,
+    ) {
+        self.last_updates += 1;
+        let this = &*self;
+        let pre = synapses.pre_axon[s].index();
+        let post = synapses.post_compartment[s].index();
+        let tx = usize::from(this.pre.last_spike[pre]);
+        let ty = usize::from(this.post.last_spike[post]);
+        let u = &inputs.time_dependencies;
+        let current = SynapticValues::read(synapses, s);
+        if !this.fixed_rules.is_empty() {
+            // The fixed-point datapath of `accumulate_by_dependency`, with the per-product
+            // constants prepared: each product reads its factors at its dependency's time.
+            let value = |variable: Variable, h: usize| -> i64 {
+                match variable {
+                    Variable::X0 => i64::from(tx > 0),
+                    Variable::Y0 => i64::from(ty > 0),
+                    Variable::X1 => this.pre.at(TraceKind::X1, pre, h),
+                    Variable::X2 => this.pre.at(TraceKind::X2, pre, h),
+                    Variable::Y1 => this.post.at(TraceKind::Y1, post, h),
+                    Variable::Y2 => this.post.at(TraceKind::Y2, post, h),
+                    Variable::Y3 => this.post.at(TraceKind::Y3, post, h),
+                    Variable::R0 => i64::from(inputs.reward_spiked),
+                    Variable::R1 => inputs.reward_trace,
+                    Variable::W => i64::from(current.weight),
+                    Variable::D => i64::from(current.delay),
+                    Variable::T => i64::from(current.tag),
+                }
+            };
+            let mut updated = current;
+            for rule in &this.fixed_rules {
+                let mut acc = current.get(rule.target) << ACCUMULATOR_FRACTION_BITS;
+                for product in &rule.products {
+                    let (active, h) = match product.dependency {
+                        Dependency::X0 => (tx > 0, tx),
+                        Dependency::Y0 => (ty > 0, ty),
+                        Dependency::U(k) => (u[usize::from(k)], inputs.t_epoch),
+                    };
+                    let mut mac = i64::from(active);
+                    if active {
+                        for f in &product.factors {
+                            let v = (value(f.variable, h) + f.offset).clamp(f.lo, f.hi);
+                            mac *= if f.sign { v.signum() } else { v };
+                        }
+                        mac *= product.mantissa;
+                        mac >>= product.overflow_shift;
+                        let left = product.exponent_shift;
+                        mac = if left >= 0 { mac << left.min(40) } else { mac >> (-left).min(63) };
+                        mac = mac.clamp(ACCUMULATOR_MIN, ACCUMULATOR_MAX);
+                    }
+                    acc = (acc + mac).clamp(ACCUMULATOR_MIN, ACCUMULATOR_MAX);
+                }
+                let new_value = this.round_accumulator(acc, rule.target, s, rng);
+                this.write_target(&mut updated, rule.target, new_value);
+            }
+            updated.write(synapses, s);
+            return;
+        }
+        let pre_bank = &this.pre;
+        let post_bank = &this.post;
+        let dependency = |d: Dependency| -> i64 {
+            match d {
+                Dependency::X0 => i64::from(tx > 0),
+                Dependency::Y0 => i64::from(ty > 0),
+                Dependency::U(k) => i64::from(u[usize::from(k)]),
+            }
+        };
+        let value_at = |h: usize| {
+            move |v: Variable| -> i64 {
+                match v {
+                    Variable::X0 => i64::from(tx > 0),
+                    Variable::Y0 => i64::from(ty > 0),
+                    Variable::X1 => pre_bank.at(TraceKind::X1, pre, h),
+                    Variable::X2 => pre_bank.at(TraceKind::X2, pre, h),
+                    Variable::Y1 => post_bank.at(TraceKind::Y1, post, h),
+                    Variable::Y2 => post_bank.at(TraceKind::Y2, post, h),
+                    Variable::Y3 => post_bank.at(TraceKind::Y3, post, h),
+                    Variable::R0 => i64::from(inputs.reward_spiked),
+                    Variable::R1 => inputs.reward_trace,
+                    Variable::W => i64::from(current.weight),
+                    Variable::D => i64::from(current.delay),
+                    Variable::T => i64::from(current.tag),
+                }
+            }
+        };
+        // A factor sees the traces at its product's dependency time.
+        let at_pre = value_at(tx);
+        let at_post = value_at(ty);
+        let at_end = value_at(inputs.t_epoch);
+        let value = |product_dependency: Dependency, v: Variable| match product_dependency {
+            Dependency::X0 => at_pre(v),
+            Dependency::Y0 => at_post(v),
+            Dependency::U(_) => at_end(v),
+        };
+        let mut updated = current;
+        for target in RuleTarget::ALL {
+            let Some(rule) = this.profile.program.rule(target) else { continue };
+            let var = current.get(target);
+            let acc = match this.strategies.evaluation {
+                Evaluation::FixedPoint { mantissa_bits_in_shift } => {
+                    accumulate_by_dependency(rule, var, &dependency, &value, mantissa_bits_in_shift)
+                }
+                Evaluation::Float64 => {
+                    // Float evaluation then fixed rounding is not a configuration any profile uses,
+                    // but it is well defined: the double is the change in variable units.
+                    let change = rule_f64_by_dependency(rule, &dependency, &value);
+                    let rounded = round_away_then_truncate(change, 1, target, s, rng);
+                    this.write_target(&mut updated, target, var + rounded);
+                    continue;
+                }
+            };
+            let new_value = this.round_accumulator(acc, target, s, rng);
+            this.write_target(&mut updated, target, new_value);
+        }
+        updated.write(synapses, s);
+    }
+
     /// Sign-mode saturation, stochastic rounding of `acc / 128` to the variable's grid, clip.
+    #[inline]
     fn round_accumulator(
         &self,
         acc: i64,
@@ -575,13 +1077,20 @@ impl LearningEngine {
             (Rounding::WeightGridStochastic, RuleTarget::Dw) => i64::from(self.profile.weight.precision()),
             _ => 1,
         };
-        let unit = grid << ACCUMULATOR_FRACTION_BITS;
-        let whole = acc.div_euclid(unit);
-        let fraction = acc.rem_euclid(unit) as f64 / unit as f64;
+        // The grid is a power of two, so floor division is a shift and the fraction exact.
+        let unit_bits = grid.trailing_zeros() + ACCUMULATOR_FRACTION_BITS;
+        let whole = acc >> unit_bits;
+        let remainder = acc & ((1i64 << unit_bits) - 1);
+        if remainder == 0 {
+            // On the grid: every fixed-point randomness source returns 0 for a zero fraction.
+            return whole * grid;
+        }
+        let fraction = remainder as f64 / (1i64 << unit_bits) as f64;
         let site = RandomSite::Synaptic { target, synapse };
         (whole + i64::from(rng.carry(site, fraction))) * grid
     }
 
+    #[inline]
     fn write_target(&self, values: &mut SynapticValues, target: RuleTarget, value: i64) {
         let (lo, hi) = match target {
             RuleTarget::Dw => self.profile.weight_bounds(),

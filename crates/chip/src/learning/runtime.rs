@@ -39,9 +39,9 @@ pub(crate) struct ProfileTable {
     delay_is_synaptic: bool,
     uses_delay: bool,
     /// Gathered weights (non-contiguous layouts) and the variables only learning has.
-    weight: Vec<i16>,
-    delay: Vec<u8>,
-    tag: Vec<i16>,
+    pub(crate) weight: Vec<i16>,
+    pub(crate) delay: Vec<u8>,
+    pub(crate) tag: Vec<i16>,
 }
 
 /// All learning state of one core.
@@ -138,7 +138,8 @@ impl CoreLearning {
                 n_synapses: n,
                 n_reward_channels: image.reward_channels as usize,
             };
-            let engine = LearningEngine::new(profile.clone(), shape)?;
+            let mut engine = LearningEngine::new(profile.clone(), shape)?;
+            engine.bind_synapses(&layout.pre, &layout.post)?;
             let contiguous = match layout.flat.first() {
                 Some(&first) if layout.flat.windows(2).all(|w| w[1] == w[0] + 1) => Some(first as usize),
                 None => Some(0),
@@ -205,6 +206,7 @@ impl CoreLearning {
 
     /// Ends the step for every engine: learning phases where epochs end, then the clocks
     /// advance. Returns the synapse updates applied.
+    #[inline(never)] // its own symbol in profiles: the learning engine's share of a step
     pub fn end_step(
         &mut self,
         syn_weight: &mut [i16],
@@ -230,7 +232,7 @@ impl CoreLearning {
                         delay,
                         tag: &mut t.tag,
                     };
-                    t.engine.end_step(&mut view, &mut rng)?;
+                    t.engine.end_step_bound(&mut view, &mut rng)?;
                     if synaptic_delay {
                         syn_delay[start..start + n].iter_mut().for_each(|d| *d = (*d).min(delay_limit));
                     }
@@ -249,7 +251,7 @@ impl CoreLearning {
                         delay: &mut t.delay,
                         tag: &mut t.tag,
                     };
-                    t.engine.end_step(&mut view, &mut rng)?;
+                    t.engine.end_step_bound(&mut view, &mut rng)?;
                     for (k, &s) in t.layout.flat.iter().enumerate() {
                         syn_weight[s as usize] = t.weight[k];
                         if synaptic_delay {

@@ -4,7 +4,7 @@
 pub const MAX_T_EPOCH: u8 = 63;
 
 /// Counts steps and says when an epoch of `period` steps ends.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct EpochClock {
     period: u32,
     /// Steps completed so far; the step being run is `completed + 1`.

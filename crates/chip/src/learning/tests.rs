@@ -199,8 +199,10 @@ fn silent_synapses_cost_no_randomness_and_do_not_change() {
         tag: &mut [],
     };
     engine.end_step(&mut view, &mut counting).unwrap();
-    // Only the two synapses onto compartment 1 were evaluated (x1 is 0 there: no change).
-    assert_eq!(synaptic_draws, 2);
+    // Only the two synapses onto compartment 1 were evaluated (x1 is 0 there: no change), and a
+    // change of 0 leaves the weight on its grid, so no rounding decision is asked for.
+    assert_eq!(engine.last_updates(), 2);
+    assert_eq!(synaptic_draws, 0);
     assert_eq!(weight, vec![10, 20, 30, 40]);
 }
 
@@ -400,5 +402,111 @@ fn loihi1_with_the_core_prng_rounds_without_bias() {
         let end = i32::from(synapse.weight[0]);
         assert!((144 - 137..=144 + 137).contains(&end), "seed {seed}: {end}");
         assert_eq!(end % 2, 0, "stays on the grid");
+    }
+}
+
+/// A deterministic word stream for the index-vs-scan comparison.
+struct WordStream(u64);
+impl WordStream {
+    fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+}
+
+/// The learning phase finds its synapses from the spiking neurons; it must give the same
+/// weights, tags, traces and the same number of draws from the same stream as evaluating every
+/// synapse at every epoch end, for rules gated by x0/y0 dependencies, x0/y0/r0 factors and uK.
+#[test]
+#[allow(clippy::manual_is_multiple_of)] // is_multiple_of is newer than the workspace's rust-version
+fn indexed_learning_matches_a_scan_over_every_synapse() {
+    let rules: [(&str, Option<&str>, u8); 5] = [
+        ("2^-2*x1*y0 - 2^-2*y1*x0", None, 1),
+        ("2^-2*x1*y0 - 2^-2*y1*x0", None, 3),
+        ("-7*2^-3*x0*y0*w + 7*2^-2*x0*y0*(r1 - 16)", None, 1),
+        ("u0*x0*y1 - 2^-1*u1*y0*x1 + 2^-3*u2*r0*w", Some("2^3*x0*y0 - u1*t"), 2),
+        ("2^-3*u1*w - x0*y1 + 3*y0*(x1 - 4)", None, 1),
+    ];
+    let (n_axons, n_compartments, n_synapses) = (8usize, 16usize, 90usize);
+    for (rule_index, &(dw, dt, t_epoch)) in rules.iter().enumerate() {
+        let mut layout = WordStream(17 + rule_index as u64);
+        let pre: Vec<AxonIdx> =
+            (0..n_synapses).map(|_| AxonIdx((layout.next_u64() % n_axons as u64) as u32)).collect();
+        let post: Vec<CompartmentIdx> = (0..n_synapses)
+            .map(|_| CompartmentIdx((layout.next_u64() % n_compartments as u64) as u32))
+            .collect();
+        let initial_weight: Vec<i16> =
+            (0..n_synapses).map(|_| ((layout.next_u64() % 200) as i16 - 100) * 2).collect();
+        let mut profile = LearningProfile::new(ProfileKind::Loihi1, program(Some(dw), None, dt));
+        profile.t_epoch = t_epoch;
+        profile.traces.x1 = Some(TraceParams { impulse: 24.5, tau: 6 });
+        profile.traces.y1 = Some(TraceParams { impulse: 18.25, tau: 4 });
+        profile.traces.r1 = Some(TraceParams { impulse: 30.0, tau: 5 });
+        let shape = EngineShape { n_axons, n_compartments, n_synapses, n_reward_channels: 1 };
+        let mut runs = Vec::new();
+        for full_scan in [true, false] {
+            let mut engine = LearningEngine::new(profile.clone(), shape).unwrap();
+            engine.full_scan = full_scan;
+            let mut weight = initial_weight.clone();
+            let mut tag = vec![0i16; n_synapses];
+            let mut delay = vec![0u8; n_synapses];
+            let mut spikes = WordStream(99 + rule_index as u64);
+            let mut words = WordStream(5);
+            let mut draws = 0u64;
+            let mut traces = Vec::new();
+            let mut updates = 0u64;
+            for step in 0..240u32 {
+                let mut next = || {
+                    draws += 1;
+                    words.next_u64()
+                };
+                let mut rng = StochasticRounding(&mut next);
+                for a in 0..n_axons {
+                    if spikes.next_u64() % 5 == 0 {
+                        engine.record_pre_spike(AxonIdx(a as u32), &mut rng).unwrap();
+                    }
+                }
+                for c in 0..n_compartments {
+                    if spikes.next_u64() % 7 == 0 {
+                        engine.record_post_spike(CompartmentIdx(c as u32), &mut rng).unwrap();
+                    }
+                }
+                if spikes.next_u64() % 4 == 0 {
+                    engine.record_reward_spike(RewardChannelIdx(0), &mut rng).unwrap();
+                }
+                if step % 3 == 0 {
+                    engine.set_reward_trace(RewardChannelIdx(0), (step % 128) as u8).unwrap();
+                }
+                let mut view = PlasticSynapses {
+                    pre_axon: &pre,
+                    post_compartment: &post,
+                    weight_mant: &mut weight,
+                    delay: &mut delay,
+                    tag: &mut tag,
+                };
+                engine.end_step(&mut view, &mut rng).unwrap();
+                updates += engine.last_updates();
+                for kind in [TraceKind::X1, TraceKind::Y1] {
+                    let owners = if kind == TraceKind::X1 { n_axons } else { n_compartments };
+                    traces.extend((0..owners).map(|o| engine.trace(kind, o)));
+                }
+                traces.push(engine.trace(TraceKind::R1, 0));
+            }
+            runs.push((weight, tag, traces, draws, updates));
+        }
+        let (scan, indexed) = (&runs[0], &runs[1]);
+        assert_ne!(scan.0, initial_weight, "rule {dw}: the weights must move for the test to mean anything");
+        assert_eq!(scan.0, indexed.0, "rule {dw}: weights");
+        assert_eq!(scan.1, indexed.1, "rule {dw}: tags");
+        assert_eq!(scan.2, indexed.2, "rule {dw}: traces");
+        assert_eq!(scan.3, indexed.3, "rule {dw}: draws");
+        assert!(indexed.4 <= scan.4, "rule {dw}: the index evaluates no more synapses than the scan");
+        if rule_index == 2 {
+            // x0 * y0 gates: only synapses with both spikes are evaluated.
+            assert!(indexed.4 * 3 < scan.4, "rule {dw}: {} vs {} evaluations", indexed.4, scan.4);
+        }
     }
 }

@@ -14,7 +14,7 @@ pub const IMPULSE_FRACTION_BITS: u32 = 8;
 pub const DECAY_FRACTION_BITS: u32 = 12;
 
 /// An impulse split into its whole part and its `IMPULSE_FRACTION_BITS`-bit fraction.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct Impulse {
     pub whole: u8,
     /// 0..2^IMPULSE_FRACTION_BITS.
@@ -60,7 +60,7 @@ pub fn brian_decay_factor(tau: u32) -> f64 {
 }
 
 /// One trace's precomputed decay.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum DecayStep {
     /// `tau = 0`: the value resets to 0 every step.
     Reset,
@@ -107,7 +107,7 @@ impl DecayStep {
 }
 
 /// One enabled trace: what it is and how it moves.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct TraceRule {
     pub kind: TraceKind,
     pub params: TraceParams,

@@ -14,6 +14,16 @@ use crate::common::Done;
 /// Example: `bmu compile examples/networks/split_2500.ron --allocator pack`
 #[derive(clap::Args, Debug)]
 pub struct Args {
+    #[command(flatten)]
+    pub input: NetworkArgs,
+    /// Print the report as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// What `bmu compile` and `bmu run` both read: a network file, a chip and an allocator.
+#[derive(clap::Args, Debug)]
+pub struct NetworkArgs {
     /// The network file (RON; see docs/network-format.md).
     pub network: PathBuf,
     /// Chip or board config (RON). Default: the embedded Loihi 1 chip.
@@ -22,9 +32,39 @@ pub struct Args {
     /// core-per-block (default), round-robin, interchip, pack or partition.
     #[arg(long, default_value = "core-per-block")]
     pub allocator: String,
-    /// Print the report as JSON.
-    #[arg(long)]
-    pub json: bool,
+}
+
+/// A network file read and checked against its chip, ready to compile.
+pub struct LoadedNetwork {
+    pub allocator: compiler::Allocator,
+    pub spec: chip::BoardSpec,
+    /// The chip config's file, or that it is the embedded default, for the echo.
+    pub chip_name: String,
+    pub net: compiler::Network,
+    /// The file's text, to turn a compile error's label into a line:column.
+    pub text: String,
+}
+
+impl NetworkArgs {
+    pub fn load(&self) -> anyhow::Result<LoadedNetwork> {
+        let allocator: compiler::Allocator =
+            self.allocator.parse().map_err(|e: String| anyhow::anyhow!("--allocator: {e}"))?;
+        let (spec, chip_name) = load_board(self.chip.as_deref())?;
+        let (net, text) = load_network(&self.network)?;
+        Ok(LoadedNetwork { allocator, spec, chip_name, net, text })
+    }
+}
+
+impl LoadedNetwork {
+    /// The compiler's options for this run (the chosen allocator, defaults otherwise).
+    pub fn options(&self) -> compiler::Options {
+        compiler::Options { allocator: self.allocator, ..compiler::Options::default() }
+    }
+
+    /// Compiles; `Err(done)` is the CLI's outcome for an exhausted board (already printed).
+    pub fn compile(&self, file: &Path) -> anyhow::Result<Result<compiler::Compiled, Done>> {
+        compile_or_report(&self.net, &self.text, file, &self.spec, &self.options())
+    }
 }
 
 /// Loads `--chip FILE` (or the embedded Loihi 1) with the shared loader, and names it for the echo.
@@ -87,16 +127,14 @@ fn locate(text: &str, file: &Path, object: &str, message: &str) -> String {
 }
 
 pub fn run(args: Args) -> anyhow::Result<Done> {
-    let allocator: compiler::Allocator =
-        args.allocator.parse().map_err(|e: String| anyhow::anyhow!("--allocator: {e}"))?;
-    let (spec, chip_name) = load_board(args.chip.as_deref())?;
-    let (net, text) = load_network(&args.network)?;
-    let options = compiler::Options { allocator, ..compiler::Options::default() };
-    let compiled = match compile_or_report(&net, &text, &args.network, &spec, &options)? {
+    let loaded = args.input.load()?;
+    let compiled = match loaded.compile(&args.input.network)? {
         Ok(c) => c,
         Err(done) => return Ok(done),
     };
-    compiler::verify_accounts(&compiled.image, &spec, &compiled.alloc.cores).map_err(|e| {
+    let LoadedNetwork { allocator, spec, chip_name, net, .. } = &loaded;
+    let options = loaded.options();
+    compiler::verify_accounts(&compiled.image, spec, &compiled.alloc.cores).map_err(|e| {
         anyhow::anyhow!("internal compiler error (a bug): the emitted image does not verify: {e}")
     })?;
     let report = compiled.report(&compiler::Activity::assumed(&compiled, options.assumed_rate_hz));
@@ -106,7 +144,7 @@ pub fn run(args: Args) -> anyhow::Result<Done> {
         format!(
             "network '{}' ({}), chip config {chip_name} ('{}'), allocator {}, seed {}\n{}",
             net.name,
-            args.network.display(),
+            args.input.network.display(),
             spec.name,
             allocator.name(),
             net.seed,

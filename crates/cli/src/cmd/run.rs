@@ -2,7 +2,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 
-use crate::cmd::compile::{compile_or_report, load_board, load_network};
+use crate::cmd::compile::{LoadedNetwork, NetworkArgs};
 use crate::common::{progress_bar, write_atomic, Done};
 
 /// Compile a network file and run it on the emulated chip.
@@ -17,14 +17,8 @@ use crate::common::{progress_bar, write_atomic, Done};
 /// Example: `bmu run examples/networks/demo.ron --steps 200 --probe b_v --out runs/demo`
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// The network file (RON; see docs/network-format.md).
-    pub network: PathBuf,
-    /// Chip or board config (RON). Default: the embedded Loihi 1 chip.
-    #[arg(long)]
-    pub chip: Option<PathBuf>,
-    /// core-per-block (default), round-robin, interchip, pack or partition.
-    #[arg(long, default_value = "core-per-block")]
-    pub allocator: String,
+    #[command(flatten)]
+    pub input: NetworkArgs,
     /// Steps to run (dt = the network's dt).
     #[arg(long)]
     pub steps: u64,
@@ -43,22 +37,19 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> anyhow::Result<Done> {
-    let allocator: compiler::Allocator =
-        args.allocator.parse().map_err(|e: String| anyhow::anyhow!("--allocator: {e}"))?;
-    let (spec, chip_name) = load_board(args.chip.as_deref())?;
-    let (net, text) = load_network(&args.network)?;
+    let loaded = args.input.load()?;
+    let LoadedNetwork { allocator, spec, chip_name, net, .. } = &loaded;
     for p in &args.probes {
         if !net.probes.iter().any(|q| &q.label == p) {
             let known: Vec<&str> = net.probes.iter().map(|q| q.label.as_str()).collect();
             anyhow::bail!(
                 "--probe {p}: no probe with that label in {} (probes: {})",
-                args.network.display(),
+                args.input.network.display(),
                 known.join(", ")
             );
         }
     }
-    let options = compiler::Options { allocator, ..compiler::Options::default() };
-    let compiled = match compile_or_report(&net, &text, &args.network, &spec, &options)? {
+    let compiled = match loaded.compile(&args.input.network)? {
         Ok(c) => c,
         Err(done) => return Ok(done),
     };
@@ -69,7 +60,7 @@ pub fn run(args: Args) -> anyhow::Result<Done> {
     println!(
         "model: network '{}' from {}: {} populations in {} blocks on {} cores ({}), dt = {} s",
         net.name,
-        args.network.display(),
+        args.input.network.display(),
         net.populations.len(),
         compiled.blocks.len(),
         compiled.alloc.cores.len(),

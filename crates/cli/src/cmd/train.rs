@@ -6,23 +6,25 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use agents::{
     BmuChipEnsembleAgent, BmuChipEnsembleError, BmuChipEnsembleOptions, BmuChipSingleAgent,
     BmuChipSingleError, BmuChipSingleOptions, BmuEpisodeCounts, BmuFloatAgent, BmuFloatOptions,
-    BmuUpdateMode, ExplorationGate, GraphSnapshot, GraphStats, ParameterCount, QInit, QTableAgent,
-    QTableOptions, SynapticQAgent, SynapticQOptions, TopologyReport, TopologySnapshot,
+    BmuUpdateMode, ExplorationGate, GraphSnapshot, GraphStats, ParameterCount, PcgQInit, QInit, QInitSource,
+    QTableAgent, QTableOptions, SynapticQAgent, SynapticQOptions, TopologyReport, TopologySnapshot,
 };
 use gym::{
-    run_episodes_observed, Agent, CartPole, Convergence, ConvergenceCriteria, ConvergenceRule, EpisodeRecord,
-    RewardShaping, RunOptions,
+    run_episodes_observed, Agent, CartPole, Convergence, ConvergenceCriteria, ConvergenceRule,
+    ConvergenceTracker, EpisodeRecord, RewardShaping, RunOptions, SpanEnd,
 };
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
 
 use crate::common::{load_chip, progress_bar, thread_pool, write_atomic, Done, Seeds};
 
 /// Every agent name `bmu train` knows. Those not built yet are refused with exit code 1.
-#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum AgentName {
     /// Algorithm 1: greedy synaptic Q-learning on a growing graph.
@@ -53,7 +55,8 @@ impl AgentName {
 }
 
 /// How new synapses' Q values start (synaptic-q).
-#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
 pub enum QInitArg {
     /// Q = 0 (with ties to action 0 the greedy rule gets stuck).
     Zero,
@@ -64,7 +67,8 @@ pub enum QInitArg {
 }
 
 /// How the compiler places each new ensemble (bmu-chip-per-ensemble).
-#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
 pub enum AllocatorArg {
     /// One core per ensemble (the paper's run-out on one chip).
     CorePerBlock,
@@ -88,7 +92,8 @@ impl AllocatorArg {
 }
 
 /// Who applies the Bellman update on chip (bmu-chip-single).
-#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
 pub enum UpdateArg {
     /// The host computes the target and writes the weight (the paper's hardware run).
     Host,
@@ -114,12 +119,16 @@ fn parse_explore(text: &str) -> Result<ExplorationGate, String> {
 /// DIR/seed-<n>/episodes.{json,csv} and the final graph as DIR/seed-<n>/graph.{gexf,dot}, then
 /// DIR/summary.{json,csv}. Each seed is deterministic whatever --threads is.
 ///
+/// With --checkpoint-every N, every seed also saves its complete training state (agent, environment
+/// RNG, episodes so far) every N episodes under DIR/checkpoints/; `bmu train --resume DIR` continues a
+/// stopped or killed run from them and writes the same result files an uninterrupted run writes.
+///
 /// Example: `bmu train --agent synaptic-q --seeds 0..10 --episodes 500 --out results/alg1`
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// The learner.
-    #[arg(long, value_enum)]
-    pub agent: AgentName,
+    #[arg(long, value_enum, required_unless_present = "resume")]
+    pub agent: Option<AgentName>,
     /// Seeds `A..B` (half-open) or `N` (= 0..N).
     #[arg(long, default_value = "0..10")]
     pub seeds: Seeds,
@@ -139,8 +148,8 @@ pub struct Args {
     #[arg(long)]
     pub json: bool,
     /// Output folder (created if missing).
-    #[arg(long)]
-    pub out: PathBuf,
+    #[arg(long, required_unless_present = "resume")]
+    pub out: Option<PathBuf>,
     /// Initial Q of new synapses [synaptic-q; default small].
     #[arg(long, value_enum)]
     pub q_init: Option<QInitArg>,
@@ -171,6 +180,68 @@ pub struct Args {
     /// Chip or board config (RON) [chip agents; default: the embedded Loihi-1 config].
     #[arg(long, value_name = "FILE")]
     pub chip: Option<PathBuf>,
+    /// Save every seed's complete training state every N episodes (and at its end) under
+    /// DIR/checkpoints/, so that `--resume` can continue after a crash or kill. Written atomically;
+    /// the two newest per seed are kept. Results do not depend on it.
+    /// [synaptic-q, q-table, bmu-chip-single, ddqn]
+    #[arg(long, value_name = "N")]
+    pub checkpoint_every: Option<usize>,
+    /// Continue the run in DIR: reads DIR/run.ron and each seed's newest valid checkpoint (an older
+    /// one if the newest is damaged), and writes the result files an uninterrupted run would. A run
+    /// without checkpoints starts again from scratch; a finished run exits 0 and changes nothing.
+    /// Takes no other option.
+    #[arg(long, value_name = "DIR", exclusive = true)]
+    pub resume: Option<PathBuf>,
+}
+
+/// The options of a training run as run.ron records them under `arguments`: `--resume` rebuilds
+/// the run from these (and checks that they still give the recorded `agent_options`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct TrainArguments {
+    agent: AgentName,
+    seeds: SeedRange,
+    episodes: usize,
+    max_steps: usize,
+    threads: Option<usize>,
+    quiet: bool,
+    json: bool,
+    q_init: Option<QInitArg>,
+    terminal_bootstrap: bool,
+    explore: Option<ExplorationGate>,
+    stop_at_convergence: bool,
+    alpha: Option<f64>,
+    gamma: Option<f64>,
+    update_every: Option<usize>,
+    update: Option<UpdateArg>,
+    allocator: Option<AllocatorArg>,
+    chip: Option<PathBuf>,
+    checkpoint_every: Option<usize>,
+}
+
+impl TrainArguments {
+    fn from_args(args: &Args, agent: AgentName) -> Self {
+        TrainArguments {
+            agent,
+            seeds: SeedRange { start: args.seeds.start, end: args.seeds.end },
+            episodes: args.episodes,
+            max_steps: args.max_steps,
+            threads: args.threads,
+            quiet: args.quiet,
+            json: args.json,
+            q_init: args.q_init,
+            terminal_bootstrap: args.terminal_bootstrap,
+            explore: args.explore,
+            stop_at_convergence: args.stop_at_convergence,
+            alpha: args.alpha,
+            gamma: args.gamma,
+            update_every: args.update_every,
+            update: args.update,
+            allocator: args.allocator,
+            chip: args.chip.clone(),
+            checkpoint_every: args.checkpoint_every,
+        }
+    }
 }
 
 /// The agent's full options, as recorded in run.ron.
@@ -211,7 +282,7 @@ impl AgentConfig {
         Ok(())
     }
 
-    fn from_args(args: &Args) -> anyhow::Result<Self> {
+    fn from_args(args: &TrainArguments) -> anyhow::Result<Self> {
         let check_rate = |name: &str, v: Option<f64>| -> anyhow::Result<()> {
             match v {
                 Some(x) if !(x.is_finite() && (0.0..=1.0).contains(&x)) => {
@@ -381,10 +452,25 @@ struct RunRecord {
     shaping: RewardShaping,
     criteria: ConvergenceCriteria,
     agent_options: AgentConfig,
+    /// The chip or board config the chip agents ran on (recorded so that a resume uses the same).
+    chip_spec: chip::BoardSpec,
+    /// The options as given, from which `--resume` rebuilds everything above.
+    arguments: TrainArguments,
+}
+
+/// What `--resume` reads back from run.ron; the rest is regenerated and compared.
+#[derive(Deserialize)]
+struct RunRecordHead {
+    bmu_version: String,
+    command: String,
+    out: PathBuf,
+    chip_spec: chip::BoardSpec,
+    arguments: TrainArguments,
 }
 
 /// The half-open seed range `start..end`.
-#[derive(Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 struct SeedRange {
     start: u64,
     end: u64,
@@ -522,9 +608,38 @@ fn collect<A: Agent + TopologyReport>(
         Snapshotting { inner: agent, at_episodes: &capture.snapshot_episodes, taken: Vec::new() };
     let outcome = run_episodes_observed(&mut env, &mut wrapped, run, on_episode);
     let snapshots = wrapped.taken;
+    let exhausted_resource = match &outcome.error {
+        Some(gym::RunError::Agent { source, .. }) => exhausted(source),
+        _ => None,
+    };
+    let error = outcome.error.as_ref().map(|e| e.to_string());
+    graph_result(
+        seed,
+        name,
+        agent,
+        &outcome.episodes,
+        outcome.convergence,
+        error,
+        exhausted_resource,
+        snapshots,
+    )
+}
+
+/// A graph agent's results after its episodes (the same whether the run was resumed or not).
+#[allow(clippy::too_many_arguments)]
+fn graph_result<A: TopologyReport>(
+    seed: u64,
+    name: AgentName,
+    agent: &A,
+    records: &[EpisodeRecord],
+    convergence: Convergence,
+    error: Option<String>,
+    exhausted_resource: Option<String>,
+    snapshots: Vec<(usize, TopologySnapshot)>,
+) -> SeedResult {
     let history = agent.stats_history();
-    let episodes: Vec<EpisodeRow> = outcome
-        .episodes
+    let returns: Vec<f64> = records.iter().map(|e| e.episode_return).collect();
+    let episodes: Vec<EpisodeRow> = records
         .iter()
         .map(|e| EpisodeRow {
             episode: e.episode,
@@ -536,21 +651,17 @@ fn collect<A: Agent + TopologyReport>(
             chip: None,
         })
         .collect();
-    let exhausted_resource = match &outcome.error {
-        Some(gym::RunError::Agent { source, .. }) => exhausted(source),
-        _ => None,
-    };
     SeedResult {
         seed,
         agent: name,
         episodes_run: episodes.len(),
-        convergence: outcome.convergence,
-        last100_mean_return: mean_last(&outcome.returns(), 100),
+        convergence,
+        last100_mean_return: mean_last(&returns, 100),
         parameter_count: Some(agent.parameter_count()),
         stats_at_ma_convergence: agent.snapshot_at_convergence().cloned(),
         stats_at_last_episode: Some(agent.snapshot_now()),
         network_size: None,
-        error: outcome.error.as_ref().map(|e| e.to_string()),
+        error,
         resource_exhausted: exhausted_resource.is_some(),
         exhausted_resource,
         episodes,
@@ -561,6 +672,43 @@ fn collect<A: Agent + TopologyReport>(
         core_use: Vec::new(),
         wall_seconds: 0.0,
     }
+}
+
+/// The chip columns and utilization of a chip agent's seed.
+fn chip_extras(
+    result: &mut SeedResult,
+    counts: &[agents::BmuEpisodeCounts],
+    utilization_start: Vec<String>,
+    utilization_end: Vec<String>,
+    per_core: &[compiler::BlockUtilization],
+) {
+    for (row, counts) in result.episodes.iter_mut().zip(counts) {
+        row.chip = Some(*counts);
+    }
+    result.utilization_start = utilization_start;
+    result.utilization_end = utilization_end;
+    let fraction = |(used, max): (u64, u64)| if max == 0 { 0.0 } else { used as f64 / max as f64 };
+    result.core_use = per_core
+        .iter()
+        .map(|b| CoreUse {
+            label: b.label.clone(),
+            compartments: fraction(b.compartments),
+            input_axons: fraction(b.in_axons),
+            output_axons: fraction(b.out_axons),
+            synapse_bits: fraction(b.synapse_bits),
+        })
+        .collect();
+}
+
+/// [`chip_extras`] of a bmu-chip-single seed.
+fn chip_single_extras(result: &mut SeedResult, agent: &BmuChipSingleAgent, utilization_start: Vec<String>) {
+    chip_extras(
+        result,
+        agent.episode_counts(),
+        utilization_start,
+        agent.utilization_summary(),
+        &agent.utilization(),
+    );
 }
 
 fn never_exhausted<E>(_: &E) -> Option<String> {
@@ -592,9 +740,22 @@ fn collect_ddqn(
     let mut agent = ddqn::DdqnAgent::new(seed, options)?;
     let mut env = CartPole::new(max_steps);
     let outcome = agent.pinned(|a| run_episodes_observed(&mut env, a, run, on_episode));
+    let error = outcome.error.as_ref().map(|e| e.to_string());
+    Ok(ddqn_result(seed, &agent, &outcome.episodes, outcome.convergence, error))
+}
+
+/// DDQN's results after its episodes (the same whether the run was resumed or not).
+#[cfg(feature = "ddqn")]
+fn ddqn_result(
+    seed: u64,
+    agent: &ddqn::DdqnAgent,
+    records: &[EpisodeRecord],
+    convergence: Convergence,
+    error: Option<String>,
+) -> SeedResult {
     let size = agent.network_size().clone();
-    let episodes: Vec<EpisodeRow> = outcome
-        .episodes
+    let returns: Vec<f64> = records.iter().map(|e| e.episode_return).collect();
+    let episodes: Vec<EpisodeRow> = records
         .iter()
         .map(|e| EpisodeRow {
             episode: e.episode,
@@ -606,12 +767,12 @@ fn collect_ddqn(
             chip: None,
         })
         .collect();
-    Ok(SeedResult {
+    SeedResult {
         seed,
         agent: AgentName::Ddqn,
         episodes_run: episodes.len(),
-        convergence: outcome.convergence,
-        last100_mean_return: mean_last(&outcome.returns(), 100),
+        convergence,
+        last100_mean_return: mean_last(&returns, 100),
         parameter_count: Some(ParameterCount {
             q_values: size.trainable_parameters,
             q_values_meaning: format!(
@@ -630,7 +791,7 @@ fn collect_ddqn(
             parameters: size.paper_parameters,
             trainable_parameters: size.trainable_parameters,
         }),
-        error: outcome.error.as_ref().map(|e| e.to_string()),
+        error,
         resource_exhausted: false,
         exhausted_resource: None,
         episodes,
@@ -640,7 +801,7 @@ fn collect_ddqn(
         utilization_end: Vec::new(),
         core_use: Vec::new(),
         wall_seconds: 0.0,
-    })
+    }
 }
 
 /// Trains one seed of one configured agent.
@@ -675,25 +836,7 @@ pub(crate) fn train_seed(
             let utilization_start = agent.utilization_summary();
             let mut result =
                 collect(seed, name, &mut agent, max_steps, &run, capture, &chip_single_exhausted, on_episode);
-            for (row, counts) in result.episodes.iter_mut().zip(agent.episode_counts()) {
-                row.chip = Some(*counts);
-            }
-            result.utilization_start = utilization_start;
-            result.utilization_end = agent.utilization_summary();
-            result.core_use = agent
-                .utilization()
-                .iter()
-                .map(|b| {
-                    let f = |(used, max): (u64, u64)| if max == 0 { 0.0 } else { used as f64 / max as f64 };
-                    CoreUse {
-                        label: b.label.clone(),
-                        compartments: f(b.compartments),
-                        input_axons: f(b.in_axons),
-                        output_axons: f(b.out_axons),
-                        synapse_bits: f(b.synapse_bits),
-                    }
-                })
-                .collect();
+            chip_single_extras(&mut result, &agent, utilization_start);
             result
         }
         AgentConfig::BmuChipPerEnsemble(options) => {
@@ -709,11 +852,13 @@ pub(crate) fn train_seed(
                 &per_ensemble_exhausted,
                 on_episode,
             );
-            for (row, counts) in result.episodes.iter_mut().zip(agent.episode_counts()) {
-                row.chip = Some(*counts);
-            }
-            result.utilization_start = utilization_start;
-            result.utilization_end = agent.utilization_summary();
+            chip_extras(
+                &mut result,
+                agent.episode_counts(),
+                utilization_start,
+                agent.utilization_summary(),
+                &agent.utilization(),
+            );
             result
         }
         #[cfg(feature = "ddqn")]
@@ -1069,51 +1214,161 @@ pub(crate) fn write_utilization(out: &Path, results: &[SeedResult]) -> anyhow::R
 pub(crate) const MAX_EPISODES: usize = 10_000_000;
 
 pub fn run(args: Args) -> anyhow::Result<Done> {
-    let config = AgentConfig::from_args(&args)?;
-    if args.episodes == 0 || args.episodes > MAX_EPISODES {
-        anyhow::bail!("--episodes must be in 1..={MAX_EPISODES}, got {}", args.episodes);
+    if let Some(dir) = &args.resume {
+        return resume(dir);
     }
-    if args.max_steps == 0 {
-        anyhow::bail!("--max-steps must be at least 1");
-    }
+    let agent = args.agent.ok_or_else(|| anyhow::anyhow!("--agent is required (or --resume DIR)"))?;
+    let out = args.out.clone().ok_or_else(|| anyhow::anyhow!("--out is required (or --resume DIR)"))?;
+    let arguments = TrainArguments::from_args(&args, agent);
     let chip_spec = load_chip(args.chip.as_deref())?;
-    // Refuse bad options before anything is written.
-    config.check(&chip_spec)?;
-    let run = RunOptions {
-        episodes: args.episodes,
+    execute(&arguments, &out, chip_spec, false)
+}
+
+/// The run options every seed shares.
+fn run_options(arguments: &TrainArguments) -> RunOptions {
+    RunOptions {
+        episodes: arguments.episodes,
         seed: 0,
         shaping: RewardShaping::default(),
         criteria: ConvergenceCriteria::default(),
-        stop_at_convergence: args.stop_at_convergence.then_some(ConvergenceRule::MovingAverage),
-    };
-    std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
+        stop_at_convergence: arguments.stop_at_convergence.then_some(ConvergenceRule::MovingAverage),
+    }
+}
+
+/// The bytes of DIR/run.ron for a run.
+fn run_record_text(
+    arguments: &TrainArguments,
+    config: &AgentConfig,
+    out: &Path,
+    chip_spec: &chip::BoardSpec,
+) -> anyhow::Result<String> {
+    let run = run_options(arguments);
     let record = RunRecord {
         bmu_version: env!("CARGO_PKG_VERSION"),
         command: "train",
-        agent: args.agent,
-        master_seeds: SeedRange { start: args.seeds.start, end: args.seeds.end },
-        episodes: args.episodes,
-        max_steps: args.max_steps,
-        threads: args.threads,
-        out: args.out.clone(),
+        agent: arguments.agent,
+        master_seeds: arguments.seeds,
+        episodes: arguments.episodes,
+        max_steps: arguments.max_steps,
+        threads: arguments.threads,
+        out: out.to_path_buf(),
         stop_at_convergence: run.stop_at_convergence,
         shaping: run.shaping,
         criteria: run.criteria,
         agent_options: config.clone(),
+        chip_spec: chip_spec.clone(),
+        arguments: arguments.clone(),
     };
     let ron_text = ron::ser::to_string_pretty(&record, ron::ser::PrettyConfig::default())
         .context("cannot encode run.ron")?;
-    write_atomic(&args.out.join("run.ron"), format!("{ron_text}\n").as_bytes())?;
+    Ok(format!("{ron_text}\n"))
+}
+
+/// `bmu train --resume DIR`.
+fn resume(dir: &Path) -> anyhow::Result<Done> {
+    let path = dir.join("run.ron");
+    let text =
+        std::fs::read_to_string(&path).map_err(|e| anyhow::anyhow!("cannot read {}: {e}", path.display()))?;
+    let head: RunRecordHead = ron::from_str(&text).map_err(|e| {
+        anyhow::anyhow!("{}:{}:{}: {}", path.display(), e.span.start.line, e.span.start.col, e.code)
+    })?;
+    if head.command != "train" {
+        anyhow::bail!("{}: records a `{}` run; only `train` runs resume", path.display(), head.command);
+    }
+    if head.bmu_version != env!("CARGO_PKG_VERSION") {
+        anyhow::bail!(
+            "{}: written by bmu {}, this is bmu {}; resume it with that version",
+            path.display(),
+            head.bmu_version,
+            env!("CARGO_PKG_VERSION")
+        );
+    }
+    let config = AgentConfig::from_args(&head.arguments).with_context(|| format!("{}", path.display()))?;
+    let expected = run_record_text(&head.arguments, &config, &head.out, &head.chip_spec)?;
+    if expected != text {
+        let line = expected
+            .lines()
+            .zip(text.lines())
+            .position(|(a, b)| a != b)
+            .map_or_else(|| expected.lines().count().min(text.lines().count()) + 1, |i| i + 1);
+        anyhow::bail!(
+            "{}:{line}: differs from the run its `arguments` describe (edited by hand?); \
+             run.ron is a record, change options with a new `bmu train` instead",
+            path.display()
+        );
+    }
+    if dir.join("summary.json").exists() {
+        eprintln!("{}: this run is finished; nothing to do", dir.display());
+        return Ok(Done::Ok);
+    }
+    execute(&head.arguments, dir, head.chip_spec, true)
+}
+
+fn execute(
+    arguments: &TrainArguments,
+    out: &Path,
+    chip_spec: chip::BoardSpec,
+    resuming: bool,
+) -> anyhow::Result<Done> {
+    let config = AgentConfig::from_args(arguments)?;
+    if arguments.episodes == 0 || arguments.episodes > MAX_EPISODES {
+        anyhow::bail!("--episodes must be in 1..={MAX_EPISODES}, got {}", arguments.episodes);
+    }
+    if arguments.max_steps == 0 {
+        anyhow::bail!("--max-steps must be at least 1");
+    }
+    if arguments.seeds.end <= arguments.seeds.start {
+        anyhow::bail!("the seed range {}..{} is empty", arguments.seeds.start, arguments.seeds.end);
+    }
+    if let Some(every) = arguments.checkpoint_every {
+        if every == 0 {
+            anyhow::bail!("--checkpoint-every must be at least 1");
+        }
+        if !checkpointable(arguments.agent) {
+            anyhow::bail!(
+                "--checkpoint-every: --agent {} cannot save its training state yet (available for {})",
+                arguments.agent.cli_name(),
+                CHECKPOINT_AGENTS
+            );
+        }
+    }
+    // Refuse bad options before anything is written.
+    config.check(&chip_spec)?;
+    let run = run_options(arguments);
+    let record_text = run_record_text(arguments, &config, out, &chip_spec)?;
+    if resuming {
+        remove_torn_writes(out);
+        for seed in arguments.seeds.start..arguments.seeds.end {
+            remove_torn_writes(&out.join(format!("seed-{seed}")));
+        }
+    }
+    if !resuming {
+        std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+        // A new run in an old folder: results and checkpoints of the old run must not be taken for
+        // this one's by a later --resume.
+        for stale in ["summary.json", "summary.csv"] {
+            let p = out.join(stale);
+            if p.exists() {
+                std::fs::remove_file(&p).with_context(|| format!("cannot remove {}", p.display()))?;
+            }
+        }
+        let checkpoints = out.join(CHECKPOINT_DIR);
+        if checkpoints.exists() {
+            std::fs::remove_dir_all(&checkpoints)
+                .with_context(|| format!("cannot remove the old checkpoints in {}", checkpoints.display()))?;
+        }
+        write_atomic(&out.join("run.ron"), record_text.as_bytes())?;
+    }
 
     let is_chip = matches!(config, AgentConfig::BmuChipSingle(_) | AgentConfig::BmuChipPerEnsemble(_));
-    if is_chip && !args.json {
+    if is_chip && !arguments.json {
         // Every seed starts from the same layout; show it once.
         let lines = match &config {
             AgentConfig::BmuChipSingle(o) => {
-                BmuChipSingleAgent::new(o.clone(), &chip_spec, args.seeds.start)?.utilization_summary()
+                BmuChipSingleAgent::new(o.clone(), &chip_spec, arguments.seeds.start)?.utilization_summary()
             }
             AgentConfig::BmuChipPerEnsemble(o) => {
-                BmuChipEnsembleAgent::new(per_ensemble_options(o, &chip_spec, args.seeds.start))?
+                BmuChipEnsembleAgent::new(per_ensemble_options(o, &chip_spec, arguments.seeds.start))?
                     .utilization_summary()
             }
             _ => Vec::new(),
@@ -1124,14 +1379,16 @@ pub fn run(args: Args) -> anyhow::Result<Done> {
         }
     }
 
-    let pool = thread_pool(args.threads)?;
+    let pool = thread_pool(arguments.threads)?;
+    let n_seeds =
+        crate::common::Seeds { start: arguments.seeds.start, end: arguments.seeds.end }.len() as u64;
     let bar = progress_bar(
-        (args.seeds.len() as u64).saturating_mul(args.episodes as u64),
-        args.quiet,
-        args.agent.cli_name(),
+        n_seeds.saturating_mul(arguments.episodes as u64),
+        arguments.quiet,
+        arguments.agent.cli_name(),
     );
     let started = std::time::Instant::now();
-    let seeds: Vec<u64> = args.seeds.iter().collect();
+    let seeds: Vec<u64> = (arguments.seeds.start..arguments.seeds.end).collect();
     let capture = Capture::default();
     let results: Vec<anyhow::Result<SeedResult>> = pool.install(|| {
         use rayon::prelude::*;
@@ -1139,32 +1396,57 @@ pub fn run(args: Args) -> anyhow::Result<Done> {
             .par_iter()
             .map(|&seed| {
                 let mut tick = |_: &EpisodeRecord| bar.inc(1);
-                let result = train_seed(
-                    seed,
-                    args.agent,
-                    &config,
-                    &chip_spec,
-                    args.max_steps,
-                    &run,
-                    &capture,
-                    &mut tick,
-                )?;
+                let result = match arguments.checkpoint_every {
+                    Some(every) => {
+                        let checkpointer = Checkpointer { dir: seed_checkpoint_dir(out, seed), every };
+                        let saved = if resuming {
+                            newest_checkpoint(&checkpointer.dir, seed, arguments.agent)?
+                        } else {
+                            None
+                        };
+                        if let Some(cp) = &saved {
+                            bar.inc(cp.records.len() as u64);
+                        }
+                        train_seed_resumable(
+                            seed,
+                            arguments.agent,
+                            &config,
+                            &chip_spec,
+                            arguments.max_steps,
+                            &run,
+                            &checkpointer,
+                            saved,
+                            &mut tick,
+                        )?
+                    }
+                    None => train_seed(
+                        seed,
+                        arguments.agent,
+                        &config,
+                        &chip_spec,
+                        arguments.max_steps,
+                        &run,
+                        &capture,
+                        &mut tick,
+                    )?,
+                };
                 // Stopped early (convergence or error): account for the episodes never run.
-                bar.inc(args.episodes.saturating_sub(result.episodes_run) as u64);
-                write_seed(&args.out, &result)?;
+                bar.inc(arguments.episodes.saturating_sub(result.episodes_run) as u64);
+                write_seed(out, &result)?;
                 Ok(result)
             })
             .collect()
     });
     bar.finish_and_clear();
     let results = results.into_iter().collect::<anyhow::Result<Vec<_>>>()?;
-    let summary = summarize(args.agent, args.episodes, &results);
-    write_atomic(&args.out.join("summary.json"), &json_bytes(&summary)?)?;
-    write_atomic(&args.out.join("summary.csv"), summary_csv(&summary).as_bytes())?;
+    let summary = summarize(arguments.agent, arguments.episodes, &results);
     if is_chip {
-        write_utilization(&args.out, &results)?;
+        write_utilization(out, &results)?;
     }
-    if args.json {
+    write_atomic(&out.join("summary.csv"), summary_csv(&summary).as_bytes())?;
+    // Last: its presence marks the run as finished for --resume.
+    write_atomic(&out.join("summary.json"), &json_bytes(&summary)?)?;
+    if arguments.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);
     } else {
         print_summary(&summary);
@@ -1176,7 +1458,7 @@ pub fn run(args: Args) -> anyhow::Result<Done> {
                 }
             }
         }
-        if !args.quiet {
+        if !arguments.quiet {
             let steps: usize = results.iter().flat_map(|r| &r.episodes).map(|e| e.steps).sum();
             eprintln!("{} environment steps in {:.2} s", steps, started.elapsed().as_secs_f64());
         }
@@ -1193,6 +1475,509 @@ pub fn run(args: Args) -> anyhow::Result<Done> {
     } else {
         Done::Ok
     })
+}
+
+// ---- Checkpoints ---------------------------------------------------------------------------------
+
+/// Under DIR: one folder per seed, `seed-<n>/episode-<k>.snap` after k finished episodes.
+const CHECKPOINT_DIR: &str = "checkpoints";
+/// The payload kind of a training checkpoint in chip's snapshot frame (magic, version, checksum).
+const CHECKPOINT_KIND: [u8; 4] = *b"TRNS";
+/// Checkpoints kept per seed: the newest, and an older one to fall back on if it is damaged.
+const CHECKPOINTS_KEPT: usize = 2;
+const CHECKPOINT_AGENTS: &str = "synaptic-q, q-table, bmu-chip-single, ddqn";
+
+fn checkpointable(agent: AgentName) -> bool {
+    match agent {
+        AgentName::SynapticQ | AgentName::QTable | AgentName::BmuChipSingle => true,
+        AgentName::Ddqn => cfg!(feature = "ddqn"),
+        // Their state lives in compiler::Live and floatsim::Simulator, which have no snapshot yet.
+        AgentName::BmuFloat | AgentName::BmuChipPerEnsemble => false,
+    }
+}
+
+fn seed_checkpoint_dir(out: &Path, seed: u64) -> PathBuf {
+    out.join(CHECKPOINT_DIR).join(format!("seed-{seed}"))
+}
+
+/// The agent part of a checkpoint, borrowed for writing ([`AgentStateIn`] reads the same encoding).
+#[derive(Serialize)]
+#[allow(clippy::large_enum_variant)] // built once per checkpoint, right before it is written
+enum AgentStateOut<'a> {
+    SynapticQ {
+        agent: &'a SynapticQAgent,
+        /// Values drawn so far from the Q-init stream (`derive_seed(seed, SEED_PURPOSE_Q_INIT)`).
+        q_init_draws: u64,
+    },
+    QTable {
+        agent: &'a QTableAgent,
+    },
+    BmuChipSingle {
+        agent: &'a BmuChipSingleAgent,
+    },
+    #[cfg(feature = "ddqn")]
+    Ddqn {
+        agent: ddqn::DdqnSnapshot,
+    },
+}
+
+#[derive(Deserialize)]
+enum AgentStateIn {
+    SynapticQ {
+        agent: SynapticQAgent,
+        q_init_draws: u64,
+    },
+    QTable {
+        agent: QTableAgent,
+    },
+    BmuChipSingle {
+        agent: Box<BmuChipSingleAgent>,
+    },
+    #[cfg(feature = "ddqn")]
+    Ddqn {
+        agent: ddqn::DdqnSnapshot,
+    },
+}
+
+/// One seed between two episodes: what it has done and what it needs to go on.
+struct Progress {
+    records: Vec<EpisodeRecord>,
+    tracker: ConvergenceTracker,
+    env: CartPole,
+    finished: bool,
+    error: Option<String>,
+    exhausted_resource: Option<String>,
+    utilization_start: Vec<String>,
+}
+
+impl Progress {
+    fn fresh(run: &RunOptions, max_steps: usize, utilization_start: Vec<String>) -> Self {
+        Progress {
+            records: Vec::new(),
+            tracker: ConvergenceTracker::new(run.criteria),
+            env: CartPole::new(max_steps),
+            finished: false,
+            error: None,
+            exhausted_resource: None,
+            utilization_start,
+        }
+    }
+}
+
+/// A seed's checkpoint, as written.
+#[derive(Serialize)]
+struct CheckpointOut<'a> {
+    bmu_version: &'static str,
+    agent_name: AgentName,
+    seed: u64,
+    /// The seed's run is over (all episodes, convergence or an agent error): resume only rebuilds
+    /// its results.
+    finished: bool,
+    error: &'a Option<String>,
+    exhausted_resource: &'a Option<String>,
+    records: &'a [EpisodeRecord],
+    tracker: &'a ConvergenceTracker,
+    /// The environment, with its initial-state RNG where the next episode's reset draws from.
+    env: &'a CartPole,
+    utilization_start: &'a [String],
+    agent: AgentStateOut<'a>,
+}
+
+/// A seed's checkpoint, as read back.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct CheckpointIn {
+    bmu_version: String,
+    agent_name: AgentName,
+    seed: u64,
+    finished: bool,
+    error: Option<String>,
+    exhausted_resource: Option<String>,
+    records: Vec<EpisodeRecord>,
+    tracker: ConvergenceTracker,
+    env: CartPole,
+    utilization_start: Vec<String>,
+    agent: AgentStateIn,
+}
+
+impl CheckpointIn {
+    fn split(self) -> (Progress, AgentStateIn) {
+        let progress = Progress {
+            records: self.records,
+            tracker: self.tracker,
+            env: self.env,
+            finished: self.finished,
+            error: self.error,
+            exhausted_resource: self.exhausted_resource,
+            utilization_start: self.utilization_start,
+        };
+        (progress, self.agent)
+    }
+}
+
+struct Checkpointer {
+    dir: PathBuf,
+    every: usize,
+}
+
+/// The checkpoint files of a seed, newest first.
+fn checkpoint_files(dir: &Path) -> anyhow::Result<Vec<(usize, PathBuf)>> {
+    let mut files = Vec::new();
+    let entries = match std::fs::read_dir(dir) {
+        Ok(e) => e,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(files),
+        Err(e) => anyhow::bail!("cannot list {}: {e}", dir.display()),
+    };
+    for entry in entries {
+        let entry = entry.with_context(|| format!("cannot list {}", dir.display()))?;
+        let name = entry.file_name().to_string_lossy().into_owned();
+        let number = name.strip_prefix("episode-").and_then(|n| n.strip_suffix(".snap"));
+        if let Some(k) = number.and_then(|n| n.parse::<usize>().ok()) {
+            files.push((k, entry.path()));
+        }
+    }
+    files.sort_by_key(|f| std::cmp::Reverse(f.0));
+    Ok(files)
+}
+
+impl Checkpointer {
+    fn write(
+        &self,
+        seed: u64,
+        name: AgentName,
+        progress: &Progress,
+        agent: AgentStateOut<'_>,
+    ) -> anyhow::Result<()> {
+        let checkpoint = CheckpointOut {
+            bmu_version: env!("CARGO_PKG_VERSION"),
+            agent_name: name,
+            seed,
+            finished: progress.finished,
+            error: &progress.error,
+            exhausted_resource: &progress.exhausted_resource,
+            records: &progress.records,
+            tracker: &progress.tracker,
+            env: &progress.env,
+            utilization_start: &progress.utilization_start,
+            agent,
+        };
+        let payload = serde_json::to_vec(&checkpoint).context("cannot encode a checkpoint")?;
+        let bytes = chip::encode_frame(CHECKPOINT_KIND, &payload);
+        let path = self.dir.join(format!("episode-{:08}.snap", progress.records.len()));
+        write_atomic(&path, &bytes)?;
+        for (_, old) in checkpoint_files(&self.dir)?.into_iter().skip(CHECKPOINTS_KEPT) {
+            std::fs::remove_file(&old).with_context(|| format!("cannot remove {}", old.display()))?;
+        }
+        Ok(())
+    }
+}
+
+fn read_checkpoint(path: &Path, seed: u64, name: AgentName) -> anyhow::Result<CheckpointIn> {
+    let bytes = std::fs::read(path).map_err(|e| anyhow::anyhow!("cannot read: {e}"))?;
+    let payload = chip::decode_frame(&bytes, CHECKPOINT_KIND)?;
+    let cp: CheckpointIn =
+        serde_json::from_slice(payload).map_err(|e| anyhow::anyhow!("does not decode: {e}"))?;
+    if cp.bmu_version != env!("CARGO_PKG_VERSION") {
+        anyhow::bail!("written by bmu {}, this is bmu {}", cp.bmu_version, env!("CARGO_PKG_VERSION"));
+    }
+    if cp.seed != seed || cp.agent_name != name {
+        anyhow::bail!(
+            "holds seed {} of {}, expected seed {seed} of {}",
+            cp.seed,
+            cp.agent_name.cli_name(),
+            name.cli_name()
+        );
+    }
+    if cp.records.iter().enumerate().any(|(i, r)| r.episode != i) {
+        anyhow::bail!("its episodes are not numbered 0, 1, 2, ...");
+    }
+    if !cp.finished && cp.error.is_some() {
+        anyhow::bail!("records an error but not the end of the run");
+    }
+    Ok(cp)
+}
+
+/// The newest checkpoint of a seed that reads back; older ones are tried when the newest is
+/// damaged (said on stderr). `None` when the seed has none. When every checkpoint is damaged the
+/// resume stops with the newest one's error rather than silently start the seed over.
+fn newest_checkpoint(dir: &Path, seed: u64, name: AgentName) -> anyhow::Result<Option<CheckpointIn>> {
+    remove_torn_writes(dir);
+    let mut first_damage: Option<anyhow::Error> = None;
+    for (_, path) in checkpoint_files(dir)? {
+        match read_checkpoint(&path, seed, name) {
+            Ok(cp) => {
+                if first_damage.is_some() {
+                    eprintln!("warning: seed {seed}: resuming from the older {}", path.display());
+                }
+                return Ok(Some(cp));
+            }
+            Err(e) => {
+                let e = anyhow::anyhow!("{}: {e:#}", path.display());
+                eprintln!("warning: damaged checkpoint {e:#}");
+                first_damage.get_or_insert(e);
+            }
+        }
+    }
+    match first_damage {
+        None => Ok(None),
+        Some(e) => Err(e.context(format!(
+            "seed {seed} has no readable checkpoint; delete {} to train it again from scratch",
+            dir.display()
+        ))),
+    }
+}
+
+/// Removes the temporary files of writes a killed run never renamed into place (only one process
+/// works in a run folder, so any such file is dead). Best effort: a file left behind
+/// is ignored anyway.
+fn remove_torn_writes(dir: &Path) {
+    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    for entry in entries.flatten() {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        // write_atomic's temporary names: `.<file>.tmp-<pid>`.
+        if name.starts_with('.') && name.contains(".tmp-") && entry.path().is_file() {
+            let _ = std::fs::remove_file(entry.path());
+        }
+    }
+}
+
+/// A Q-init stream that counts its draws, so that a checkpoint can store where it is.
+struct CountingQInit {
+    inner: PcgQInit,
+    draws: Arc<AtomicU64>,
+}
+
+impl QInitSource for CountingQInit {
+    fn next_value(&mut self) -> Option<f64> {
+        let v = self.inner.next_value();
+        if v.is_some() {
+            self.draws.fetch_add(1, Ordering::Relaxed);
+        }
+        v
+    }
+}
+
+/// Runs one span of episodes of an agent (for DDQN, on its own thread pool).
+type SpanRunner<'a, A> =
+    dyn FnMut(&mut A, &mut Progress, std::ops::Range<usize>) -> SpanEnd<<A as Agent>::Error> + 'a;
+
+/// Runs spans of `every` episodes, saving after each (and once more when the run is over).
+fn drive<A: Agent>(
+    agent: &mut A,
+    progress: &mut Progress,
+    run: &RunOptions,
+    every: usize,
+    exhausted: &dyn Fn(&A::Error) -> Option<String>,
+    run_span: &mut SpanRunner<'_, A>,
+    save: &mut dyn FnMut(&A, &Progress) -> anyhow::Result<()>,
+) -> anyhow::Result<()> {
+    while !progress.finished {
+        let start = progress.records.len();
+        let end = start.saturating_add(every).min(run.episodes);
+        match run_span(agent, progress, start..end) {
+            SpanEnd::Continue => progress.finished = end >= run.episodes,
+            SpanEnd::Converged => progress.finished = true,
+            SpanEnd::Failed(e) => {
+                progress.exhausted_resource = match &e {
+                    gym::RunError::Agent { source, .. } => exhausted(source),
+                    _ => None,
+                };
+                progress.error = Some(e.to_string());
+                progress.finished = true;
+            }
+        }
+        save(agent, progress)?;
+    }
+    Ok(())
+}
+
+fn mismatch(seed: u64, name: AgentName) -> anyhow::Error {
+    anyhow::anyhow!("seed {seed}: the checkpoint holds another agent's state than {}", name.cli_name())
+}
+
+/// Trains one seed with checkpoints, from scratch or from `saved`. The result is the same as
+/// [`train_seed`]'s for the same options, however often the run was stopped and resumed.
+#[allow(clippy::too_many_arguments)]
+fn train_seed_resumable(
+    seed: u64,
+    name: AgentName,
+    config: &AgentConfig,
+    chip_spec: &chip::BoardSpec,
+    max_steps: usize,
+    run: &RunOptions,
+    checkpointer: &Checkpointer,
+    saved: Option<CheckpointIn>,
+    on_episode: &mut (dyn FnMut(&EpisodeRecord) + Send),
+) -> anyhow::Result<SeedResult> {
+    let started = std::time::Instant::now();
+    let run = RunOptions { seed, ..run.clone() };
+    let run = &run;
+    let every = checkpointer.every;
+    let saved = saved.map(CheckpointIn::split);
+    let mut result = match config {
+        AgentConfig::SynapticQ(options) => {
+            let draws = Arc::new(AtomicU64::new(0));
+            let stream =
+                || PcgQInit::new(options.q_init, gym::derive_seed(seed, agents::SEED_PURPOSE_Q_INIT));
+            let (mut agent, mut progress) = match saved {
+                None => {
+                    let source = CountingQInit { inner: stream(), draws: Arc::clone(&draws) };
+                    (
+                        SynapticQAgent::with_q_init_source(options.clone(), seed, Box::new(source))?,
+                        Progress::fresh(run, max_steps, Vec::new()),
+                    )
+                }
+                Some((progress, AgentStateIn::SynapticQ { mut agent, q_init_draws })) => {
+                    if agent.options() != options {
+                        anyhow::bail!("seed {seed}: the checkpoint was written with other agent options");
+                    }
+                    let most =
+                        (agent.graph().n_neurons() as u64 + 1).saturating_mul(options.n_actions as u64);
+                    if q_init_draws > most {
+                        anyhow::bail!(
+                            "seed {seed}: the checkpoint's Q-init stream is past its {most} possible draws"
+                        );
+                    }
+                    let mut inner = stream();
+                    for _ in 0..q_init_draws {
+                        inner.next_value();
+                    }
+                    draws.store(q_init_draws, Ordering::Relaxed);
+                    agent.set_q_init_source(Box::new(CountingQInit { inner, draws: Arc::clone(&draws) }));
+                    (agent, progress)
+                }
+                Some(_) => return Err(mismatch(seed, name)),
+            };
+            drive(
+                &mut agent,
+                &mut progress,
+                run,
+                every,
+                &never_exhausted,
+                &mut |a, p, r| plain_span(a, p, run, r, &mut *on_episode),
+                &mut |a, p| {
+                    let q_init_draws = draws.load(Ordering::Relaxed);
+                    checkpointer.write(seed, name, p, AgentStateOut::SynapticQ { agent: a, q_init_draws })
+                },
+            )?;
+            resumable_graph_result(seed, name, &agent, progress)
+        }
+        AgentConfig::QTable(options) => {
+            let (mut agent, mut progress) = match saved {
+                None => {
+                    (QTableAgent::new(options.clone(), seed)?, Progress::fresh(run, max_steps, Vec::new()))
+                }
+                Some((progress, AgentStateIn::QTable { agent })) => (agent, progress),
+                Some(_) => return Err(mismatch(seed, name)),
+            };
+            drive(
+                &mut agent,
+                &mut progress,
+                run,
+                every,
+                &never_exhausted,
+                &mut |a, p, r| plain_span(a, p, run, r, &mut *on_episode),
+                &mut |a, p| checkpointer.write(seed, name, p, AgentStateOut::QTable { agent: a }),
+            )?;
+            resumable_graph_result(seed, name, &agent, progress)
+        }
+        AgentConfig::BmuChipSingle(options) => {
+            let (mut agent, mut progress) = match saved {
+                None => {
+                    let agent = BmuChipSingleAgent::new(options.clone(), chip_spec, seed)?;
+                    let start = agent.utilization_summary();
+                    (agent, Progress::fresh(run, max_steps, start))
+                }
+                Some((progress, AgentStateIn::BmuChipSingle { agent })) => (*agent, progress),
+                Some(_) => return Err(mismatch(seed, name)),
+            };
+            drive(
+                &mut agent,
+                &mut progress,
+                run,
+                every,
+                &chip_single_exhausted,
+                &mut |a, p, r| plain_span(a, p, run, r, &mut *on_episode),
+                &mut |a, p| checkpointer.write(seed, name, p, AgentStateOut::BmuChipSingle { agent: a }),
+            )?;
+            let utilization_start = std::mem::take(&mut progress.utilization_start);
+            let mut result = resumable_graph_result(seed, name, &agent, progress);
+            chip_single_extras(&mut result, &agent, utilization_start);
+            result
+        }
+        #[cfg(feature = "ddqn")]
+        AgentConfig::Ddqn(options) => {
+            let (mut agent, mut progress) = match saved {
+                None => (ddqn::DdqnAgent::new(seed, options)?, Progress::fresh(run, max_steps, Vec::new())),
+                Some((progress, AgentStateIn::Ddqn { agent })) => {
+                    if &agent.options != options {
+                        anyhow::bail!("seed {seed}: the checkpoint was written with other agent options");
+                    }
+                    (ddqn::DdqnAgent::restore(&agent)?, progress)
+                }
+                Some(_) => return Err(mismatch(seed, name)),
+            };
+            drive(
+                &mut agent,
+                &mut progress,
+                run,
+                every,
+                &never_exhausted,
+                &mut |a, p, r| {
+                    let (env, records, tracker) = (&mut p.env, &mut p.records, &mut p.tracker);
+                    let on_episode = &mut *on_episode;
+                    a.pinned(|a| gym::run_episode_span(env, a, run, r, records, tracker, on_episode))
+                },
+                &mut |a, p| checkpointer.write(seed, name, p, AgentStateOut::Ddqn { agent: a.snapshot()? }),
+            )?;
+            ddqn_result(seed, &agent, &progress.records, progress.tracker.found(), progress.error)
+        }
+        AgentConfig::BmuFloat(_) | AgentConfig::BmuChipPerEnsemble(_) => {
+            anyhow::bail!(
+                "--agent {} has no checkpoints (available for {CHECKPOINT_AGENTS})",
+                name.cli_name()
+            )
+        }
+    };
+    result.wall_seconds = started.elapsed().as_secs_f64();
+    Ok(result)
+}
+
+fn resumable_graph_result<A: TopologyReport>(
+    seed: u64,
+    name: AgentName,
+    agent: &A,
+    progress: Progress,
+) -> SeedResult {
+    let convergence = progress.tracker.found();
+    graph_result(
+        seed,
+        name,
+        agent,
+        &progress.records,
+        convergence,
+        progress.error,
+        progress.exhausted_resource,
+        Vec::new(),
+    )
+}
+
+fn plain_span<A: Agent>(
+    agent: &mut A,
+    progress: &mut Progress,
+    run: &RunOptions,
+    range: std::ops::Range<usize>,
+    on_episode: &mut dyn FnMut(&EpisodeRecord),
+) -> SpanEnd<A::Error> {
+    gym::run_episode_span(
+        &mut progress.env,
+        agent,
+        run,
+        range,
+        &mut progress.records,
+        &mut progress.tracker,
+        on_episode,
+    )
 }
 
 #[cfg(test)]

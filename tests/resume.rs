@@ -1,0 +1,357 @@
+//! `bmu train --checkpoint-every N` and `bmu train --resume DIR` through the built binary: a run
+//! cut at a checkpoint, a run killed with SIGKILL at random moments (checkpoint writes included) and
+//! runs with damaged checkpoints all end with the result files of an uninterrupted run, byte for
+//! byte apart from keys naming a time.
+//!
+//! The root package does not depend on `bmu-cli`, so the binary is found next to this test's own
+//! executable (`target/<profile>/bmu`) and built with the same cargo and profile if missing.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::sync::OnceLock;
+use std::time::{Duration, Instant};
+
+fn bmu_binary() -> &'static Path {
+    static BINARY: OnceLock<PathBuf> = OnceLock::new();
+    BINARY.get_or_init(|| {
+        let exe = std::env::current_exe().expect("the test knows its own path");
+        // target/<profile>/deps/resume-<hash>
+        let profile_dir =
+            exe.parent().and_then(Path::parent).expect("test binary under target/<profile>/deps");
+        let binary = profile_dir.join(format!("bmu{}", std::env::consts::EXE_SUFFIX));
+        let target_dir = profile_dir.parent().expect("target dir");
+        let release = profile_dir.file_name().is_some_and(|n| n == "release");
+        // Always ask cargo: it rebuilds only when the sources changed, so the binary is never stale.
+        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".to_owned());
+        let mut build = Command::new(cargo);
+        build.args(["build", "-p", "bmu-cli", "--bin", "bmu"]).env("CARGO_TARGET_DIR", target_dir);
+        if release {
+            build.arg("--release");
+        }
+        let status = build.status().expect("cargo runs");
+        assert!(status.success(), "cannot build bmu");
+        assert!(binary.exists(), "no bmu at {}", binary.display());
+        binary
+    })
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("bmu-resume-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+fn bmu(args: &[&str]) -> Output {
+    Command::new(bmu_binary()).args(args).env("RAYON_NUM_THREADS", "2").output().expect("bmu runs")
+}
+
+fn ok(args: &[&str]) -> Output {
+    let out = bmu(args);
+    assert!(
+        out.status.success(),
+        "bmu {args:?}: {:?}\nstderr: {}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+/// Keys whose values may differ between runs (cli.md: time, wall, elapsed, duration, seconds).
+fn is_timing_key(key: &str) -> bool {
+    ["time", "wall", "elapsed", "duration", "seconds"].iter().any(|w| key.contains(w))
+}
+
+fn strip_timing(v: &mut serde_json::Value) {
+    match v {
+        serde_json::Value::Object(m) => {
+            m.retain(|k, _| !is_timing_key(k));
+            m.values_mut().for_each(strip_timing);
+        }
+        serde_json::Value::Array(a) => a.iter_mut().for_each(strip_timing),
+        _ => {}
+    }
+}
+
+/// Every result file under `dir` (not run.ron, which records the checkpoint settings, and not
+/// the checkpoints), JSON with timing keys removed.
+fn result_files(dir: &Path) -> BTreeMap<String, Vec<u8>> {
+    fn walk(root: &Path, dir: &Path, out: &mut BTreeMap<String, Vec<u8>>) {
+        for entry in std::fs::read_dir(dir).unwrap() {
+            let path = entry.unwrap().path();
+            let rel = path.strip_prefix(root).unwrap().to_string_lossy().into_owned();
+            if path.is_dir() {
+                if rel != "checkpoints" {
+                    walk(root, &path, out);
+                }
+                continue;
+            }
+            if rel == "run.ron" {
+                continue;
+            }
+            let mut bytes = std::fs::read(&path).unwrap();
+            if rel.ends_with(".json") {
+                let mut v: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
+                strip_timing(&mut v);
+                bytes = serde_json::to_vec_pretty(&v).unwrap();
+            }
+            out.insert(rel, bytes);
+        }
+    }
+    let mut out = BTreeMap::new();
+    walk(dir, dir, &mut out);
+    out
+}
+
+fn assert_same_results(reference: &Path, resumed: &Path) {
+    let (a, b) = (result_files(reference), result_files(resumed));
+    assert!(a.contains_key("summary.json") && a.keys().any(|k| k.ends_with("episodes.json")));
+    assert_eq!(a.keys().collect::<Vec<_>>(), b.keys().collect::<Vec<_>>(), "the same files");
+    for (name, bytes) in &a {
+        assert!(
+            bytes == &b[name],
+            "{name} differs between {} and {}",
+            reference.display(),
+            resumed.display()
+        );
+    }
+}
+
+fn checkpoints(dir: &Path, seed: u64) -> Vec<PathBuf> {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(dir.join("checkpoints").join(format!("seed-{seed}")))
+        .map(|rd| {
+            rd.map(|e| e.unwrap().path()).filter(|p| p.extension().is_some_and(|e| e == "snap")).collect()
+        })
+        .unwrap_or_default();
+    files.sort();
+    files
+}
+
+/// Forgets everything a finished run wrote after the checkpoints it keeps: what a kill right after
+/// writing them leaves (the newest checkpoint of `seed` is removed too, so it resumes from the older).
+fn cut_back(dir: &Path, seed: u64) {
+    for f in ["summary.json", "summary.csv", "utilization.txt", "utilization.json"] {
+        let _ = std::fs::remove_file(dir.join(f));
+    }
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.file_name().unwrap().to_string_lossy().starts_with("seed-") {
+            std::fs::remove_dir_all(&path).unwrap();
+        }
+    }
+    let files = checkpoints(dir, seed);
+    assert!(files.len() >= 2, "two checkpoints are kept: {files:?}");
+    std::fs::remove_file(files.last().unwrap()).unwrap();
+}
+
+fn train_args<'a>(agent: &'a str, out: &'a str, extra: &[&'a str]) -> Vec<&'a str> {
+    let mut v = vec!["train", "--agent", agent, "--seeds", "0..2", "--quiet", "--out", out];
+    v.extend_from_slice(extra);
+    v
+}
+
+fn cut_and_resume(agent: &str, extra: &[&str], every: &str) {
+    let reference = scratch(&format!("{agent}-reference"));
+    let cut = scratch(&format!("{agent}-cut"));
+    let (r, c) = (reference.to_str().unwrap(), cut.to_str().unwrap());
+    ok(&train_args(agent, r, extra));
+    let mut with_checkpoints = extra.to_vec();
+    with_checkpoints.extend_from_slice(&["--checkpoint-every", every]);
+    ok(&train_args(agent, c, &with_checkpoints));
+    assert_same_results(&reference, &cut);
+    // Cut seed 0 back to its older checkpoint (seed 1 keeps its final one) and resume.
+    cut_back(&cut, 0);
+    let out = ok(&["train", "--resume", c]);
+    assert_same_results(&reference, &cut);
+    // A finished run exits 0 and changes nothing.
+    let before = result_files(&cut);
+    let mtime = std::fs::metadata(cut.join("summary.json")).unwrap().modified().unwrap();
+    let again = ok(&["train", "--resume", c]);
+    assert!(String::from_utf8_lossy(&again.stderr).contains("finished"));
+    assert_eq!(before, result_files(&cut));
+    assert_eq!(mtime, std::fs::metadata(cut.join("summary.json")).unwrap().modified().unwrap());
+    drop(out);
+    let _ = std::fs::remove_dir_all(&reference);
+    let _ = std::fs::remove_dir_all(&cut);
+}
+
+#[test]
+fn synaptic_q_cut_at_a_checkpoint_resumes_to_identical_results() {
+    cut_and_resume("synaptic-q", &["--episodes", "47"], "10");
+}
+
+#[test]
+fn q_table_cut_at_a_checkpoint_resumes_to_identical_results() {
+    cut_and_resume("q-table", &["--episodes", "30", "--max-steps", "200"], "7");
+}
+
+/// The chip-backed BMU: the board (weights, compartment state, noise and learning state, grown
+/// topology) is in the checkpoint.
+#[test]
+fn bmu_chip_single_cut_at_a_checkpoint_resumes_to_identical_results() {
+    cut_and_resume("bmu-chip-single", &["--episodes", "9", "--max-steps", "60"], "4");
+}
+
+#[test]
+fn bmu_chip_single_on_chip_learning_resumes_to_identical_results() {
+    cut_and_resume("bmu-chip-single", &["--episodes", "6", "--max-steps", "50", "--update", "on-chip"], "2");
+}
+
+/// SplitMix64, for kill times that differ from run to run of the suite but are reproducible from
+/// the printed seed.
+fn splitmix(state: &mut u64) -> u64 {
+    *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    let mut z = *state;
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// Starts `args`, kills it with SIGKILL after `after` unless it ended first; true if it was killed.
+fn run_and_kill(args: &[&str], after: Duration) -> bool {
+    let mut child = Command::new(bmu_binary())
+        .args(args)
+        .env("RAYON_NUM_THREADS", "2")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("bmu starts");
+    let start = Instant::now();
+    loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            assert!(status.success(), "bmu {args:?} failed: {status:?}");
+            return false;
+        }
+        if start.elapsed() >= after {
+            child.kill().expect("SIGKILL");
+            child.wait().unwrap();
+            return true;
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+}
+
+fn killed_at_random_moments(agent: &str, extra: &[&str], every: &str, max_wait_ms: u64) {
+    let seed = std::env::var("BMU_RESUME_KILL_SEED").ok().and_then(|s| s.parse().ok()).unwrap_or_else(|| {
+        std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(1, |d| d.as_nanos() as u64)
+    });
+    eprintln!("RESUME kill test {agent}: BMU_RESUME_KILL_SEED={seed}");
+    let mut rng = seed;
+    let reference = scratch(&format!("{agent}-kill-reference"));
+    let killed = scratch(&format!("{agent}-killed"));
+    let (r, k) = (reference.to_str().unwrap(), killed.to_str().unwrap());
+    let started = Instant::now();
+    ok(&train_args(agent, r, extra));
+    // Kill times spread over the length of a whole run, so that most starts are cut.
+    let whole_run_ms = started.elapsed().as_millis() as u64;
+    let max_wait_ms = whole_run_ms.max(max_wait_ms);
+    let mut first = extra.to_vec();
+    first.extend_from_slice(&["--checkpoint-every", every]);
+    let first = train_args(agent, k, &first);
+    let resume = ["train", "--resume", k];
+    let mut kills = 0;
+    let wait = |rng: &mut u64| Duration::from_millis(5 + splitmix(rng) % max_wait_ms);
+    // The first start may be killed before it wrote run.ron: start again until it exists.
+    // The first start is always cut within the first half of a whole run's time.
+    let half = Duration::from_millis(2 + splitmix(&mut rng) % (whole_run_ms / 2).max(1));
+    kills += run_and_kill(&first, half) as usize;
+    while !killed.join("run.ron").exists() {
+        kills += run_and_kill(&first, wait(&mut rng)) as usize;
+    }
+    for attempt in 0..200 {
+        if killed.join("summary.json").exists() {
+            break;
+        }
+        assert!(attempt < 199, "the run never finished");
+        kills += run_and_kill(&resume, wait(&mut rng)) as usize;
+    }
+    eprintln!("RESUME kill test {agent}: {kills} kills (waits up to {max_wait_ms} ms)");
+    assert!(kills > 0, "no start was killed: the test proved nothing");
+    assert_same_results(&reference, &killed);
+    // The temporary files of writes a kill interrupted are never taken for results, and the
+    // resume that finished the run removed them.
+    for seed in 0..2 {
+        let dir = killed.join("checkpoints").join(format!("seed-{seed}"));
+        let torn: Vec<_> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .filter(|n| n.contains(".tmp-"))
+            .collect();
+        assert!(torn.is_empty(), "{torn:?}");
+    }
+    let _ = std::fs::remove_dir_all(&reference);
+    let _ = std::fs::remove_dir_all(&killed);
+}
+
+#[test]
+fn synaptic_q_killed_at_random_moments_resumes_to_identical_results() {
+    killed_at_random_moments("synaptic-q", &["--episodes", "300"], "3", 20);
+}
+
+#[test]
+fn bmu_chip_single_killed_at_random_moments_resumes_to_identical_results() {
+    killed_at_random_moments("bmu-chip-single", &["--episodes", "16", "--max-steps", "60"], "1", 20);
+}
+
+#[test]
+fn damaged_checkpoints_fall_back_or_are_refused_naming_the_file() {
+    let reference = scratch("damaged-reference");
+    let dir = scratch("damaged");
+    let (r, d) = (reference.to_str().unwrap(), dir.to_str().unwrap());
+    let extra = ["--episodes", "25"];
+    ok(&train_args("synaptic-q", r, &extra));
+    ok(&train_args("synaptic-q", d, &["--episodes", "25", "--checkpoint-every", "5"]));
+    cut_back(&dir, 0);
+    // Keep a second checkpoint to fall back on: write the older one under a newer name, damaged.
+    let files = checkpoints(&dir, 0);
+    let older = files.last().unwrap().clone();
+    let mut bytes = std::fs::read(&older).unwrap();
+    let damaged_path = older.with_file_name("episode-00000099.snap");
+    let n = bytes.len();
+    bytes[n / 2] ^= 0x10;
+    std::fs::write(&damaged_path, &bytes).unwrap();
+    let out = ok(&["train", "--resume", d]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("episode-00000099.snap") && stderr.contains("checksum"), "{stderr}");
+    assert!(stderr.contains("older"), "{stderr}");
+    assert_same_results(&reference, &dir);
+
+    // Every checkpoint damaged: exit 1, naming the file, nothing written.
+    cut_back(&dir, 1);
+    for f in checkpoints(&dir, 1) {
+        let bytes = std::fs::read(&f).unwrap();
+        std::fs::write(&f, &bytes[..bytes.len() - 7]).unwrap();
+    }
+    let out = bmu(&["train", "--resume", d]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("seed-1") && stderr.contains(".snap") && stderr.contains("truncated"),
+        "{stderr}"
+    );
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert!(!dir.join("summary.json").exists());
+
+    // A damaged run.ron names its file and line.
+    std::fs::write(dir.join("run.ron"), "(bmu_version: \"0.1.0\", command: ").unwrap();
+    let out = bmu(&["train", "--resume", d]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("run.ron:1:"), "{stderr}");
+    // --resume takes no other option (a usage error).
+    assert_eq!(bmu(&["train", "--resume", d, "--episodes", "3"]).status.code(), Some(2));
+    let _ = std::fs::remove_dir_all(&reference);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn agents_without_snapshots_refuse_checkpoints_before_writing() {
+    let dir = scratch("refused");
+    let d = dir.to_str().unwrap();
+    let out = bmu(&train_args("bmu-chip-per-ensemble", d, &["--episodes", "2", "--checkpoint-every", "1"]));
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--checkpoint-every"));
+    assert!(!dir.join("run.ron").exists());
+    let out = bmu(&train_args("synaptic-q", d, &["--episodes", "2", "--checkpoint-every", "0"]));
+    assert_eq!(out.status.code(), Some(1));
+}
