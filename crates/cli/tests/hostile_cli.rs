@@ -153,6 +153,27 @@ fn invalid_option_values_exit_1_with_a_message() {
         assert!(!f.stderr.contains("panicked"), "--gamma {value}: {}", f.stderr);
         assert!(matches!(f.code, Some(0) | Some(1) | Some(2)), "--gamma {value}: {:?} {}", f.code, f.stderr);
     }
+    rejects(
+        &["train", "--agent", "synaptic-q", "--discount-in-tau", "--episodes", "1", "--out", &out],
+        &["--discount-in-tau", "synaptic-q"],
+    );
+    // The option reaches the agent, and run.ron records it.
+    let f = bmu(&[
+        "train",
+        "--agent",
+        "bmu-chip-single",
+        "--discount-in-tau",
+        "--episodes",
+        "2",
+        "--seeds",
+        "1",
+        "--quiet",
+        "--out",
+        &out,
+    ]);
+    assert_eq!(f.code, Some(0), "{}", f.stderr);
+    let run_ron = std::fs::read_to_string(dir.join("out/run.ron")).unwrap();
+    assert!(run_ron.contains("discount_in_time_constant: true"), "{run_ron}");
     let demo = workspace("examples/networks/demo.ron").display().to_string();
     rejects(&["compile", &demo, "--allocator", "nope"], &["--allocator"]);
     rejects(&["run", &demo, "--steps", "3", "--probe", "nope", "--out", &out], &["nope"]);

@@ -14,8 +14,8 @@ pub(crate) fn check(name: &str, text: &str) -> Outcome {
 
 mod replay {
     use chip::learning::{
-        brian_decay_factor, EngineShape, LearningEngine, LearningProfile, PlasticSynapses, ProfileKind,
-        RandomSite, SignMode, TraceKind, TraceParams, WeightFormat,
+        brian_decay_factor, EngineShape, LearningEngine, LearningProfile, LearningRandomness,
+        PlasticSynapses, ProfileKind, RandomSite, SignMode, TraceKind, TraceParams, WeightFormat,
     };
     use chip::{AxonIdx, CompartmentIdx};
     use microcode::{parse_program, LearningLimits, Program};
@@ -127,6 +127,27 @@ mod replay {
         }
     }
 
+    /// Tells the engine of the pre and post spikes the case lists at step `t`.
+    fn record_spikes(
+        engine: &mut LearningEngine,
+        pre_spikes: &[Vec<i64>],
+        post_spikes: &[Vec<i64>],
+        t: i64,
+        rng: &mut dyn LearningRandomness,
+    ) -> Result<()> {
+        for (i, times) in pre_spikes.iter().enumerate() {
+            if times.contains(&t) {
+                engine.record_pre_spike(AxonIdx(i as u32), rng).map_err(|e| e.to_string())?;
+            }
+        }
+        for (j, times) in post_spikes.iter().enumerate() {
+            if times.contains(&t) {
+                engine.record_post_spike(CompartmentIdx(j as u32), rng).map_err(|e| e.to_string())?;
+            }
+        }
+        Ok(())
+    }
+
     fn brian2loihi(case: &Value) -> Result<Vec<String>> {
         let program = program(case)?;
         let mut profile = LearningProfile::new(ProfileKind::Brian2Loihi, program);
@@ -219,18 +240,7 @@ mod replay {
                     }
                 }
             };
-            for (i, times) in pre_spikes.iter().enumerate() {
-                if times.contains(&(t as i64)) {
-                    engine.record_pre_spike(AxonIdx(i as u32), &mut rng).map_err(|e| e.to_string())?;
-                }
-            }
-            for (j, times) in post_spikes.iter().enumerate() {
-                if times.contains(&(t as i64)) {
-                    engine
-                        .record_post_spike(CompartmentIdx(j as u32), &mut rng)
-                        .map_err(|e| e.to_string())?;
-                }
-            }
+            record_spikes(&mut engine, &pre_spikes, &post_spikes, t as i64, &mut rng)?;
             for s in 0..n_synapses {
                 w_seen[s][t] = i64::from(weight_mant[s]);
             }
@@ -425,18 +435,7 @@ mod replay {
                     }
                 }
             };
-            for (i, times) in pre_spikes.iter().enumerate() {
-                if times.contains(&(t as i64)) {
-                    engine.record_pre_spike(AxonIdx(i as u32), &mut rng).map_err(|e| e.to_string())?;
-                }
-            }
-            for (j, times) in post_spikes.iter().enumerate() {
-                if times.contains(&(t as i64)) {
-                    engine
-                        .record_post_spike(CompartmentIdx(j as u32), &mut rng)
-                        .map_err(|e| e.to_string())?;
-                }
-            }
+            record_spikes(&mut engine, &pre_spikes, &post_spikes, t as i64, &mut rng)?;
             for (kind, values) in &y_inputs {
                 for (j, row) in values.iter().enumerate() {
                     let v = row

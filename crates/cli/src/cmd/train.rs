@@ -174,6 +174,11 @@ pub struct Args {
     /// Who applies the Bellman update [bmu-chip-single; default host].
     #[arg(long, value_enum)]
     pub update: Option<UpdateArg>,
+    /// Let the readouts' membrane time constant apply the discount (γ = 0.99 is decay_v 41/4096,
+    /// τ ≈ 99.5 steps) instead of the host; one more chip step per environment step
+    /// (docs/bmu-chip.md) [bmu-chip-single].
+    #[arg(long)]
+    pub discount_in_tau: bool,
     /// How new ensembles are placed [bmu-chip-per-ensemble; default core-per-block].
     #[arg(long, value_enum)]
     pub allocator: Option<AllocatorArg>,
@@ -214,6 +219,8 @@ struct TrainArguments {
     gamma: Option<f64>,
     update_every: Option<usize>,
     update: Option<UpdateArg>,
+    #[serde(default)]
+    discount_in_tau: bool,
     allocator: Option<AllocatorArg>,
     chip: Option<PathBuf>,
     checkpoint_every: Option<usize>,
@@ -237,6 +244,7 @@ impl TrainArguments {
             gamma: args.gamma,
             update_every: args.update_every,
             update: args.update,
+            discount_in_tau: args.discount_in_tau,
             allocator: args.allocator,
             chip: args.chip.clone(),
             checkpoint_every: args.checkpoint_every,
@@ -302,6 +310,9 @@ impl AgentConfig {
             && !matches!(args.agent, AgentName::BmuChipSingle | AgentName::BmuChipPerEnsemble)
         {
             return Err(not_for("--update"));
+        }
+        if args.discount_in_tau && args.agent != AgentName::BmuChipSingle {
+            return Err(not_for("--discount-in-tau"));
         }
         let chip_agent = matches!(args.agent, AgentName::BmuChipSingle | AgentName::BmuChipPerEnsemble);
         if args.chip.is_some() && !chip_agent {
@@ -378,6 +389,7 @@ impl AgentConfig {
                         Some(UpdateArg::OnChip) => BmuUpdateMode::OnChip,
                     },
                     terminal_bootstrap: args.terminal_bootstrap,
+                    discount_in_time_constant: args.discount_in_tau,
                     ..defaults
                 }))
             }
