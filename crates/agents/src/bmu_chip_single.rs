@@ -841,6 +841,37 @@ impl BmuChipSingleAgent {
         Ok(f64::from(best) / f64::from(BMU_CURRENT_PER_STEP) * self.options.q_scale.q_per_step)
     }
 
+    /// Makes Q(s, a) the target (in weight steps): the host writes the weight, or, on chip, one
+    /// learning step in which s's axons (x0) and a spike of readout a (y0) gate exactly synapse
+    /// (s, a) while r1 carries the target for this one-step epoch. `redrive` is a state to drive
+    /// again during that learning step (a self-loop's s′, so the next step reads the new weight).
+    fn write_target(
+        &mut self,
+        i: NeuronId,
+        action: usize,
+        target: i32,
+        redrive: Option<NeuronId>,
+    ) -> Result<(), BmuChipSingleError> {
+        match self.options.update {
+            BmuUpdateMode::Host => self.host_update(i, action, target),
+            BmuUpdateMode::OnChip => {
+                let r1 = (target - self.options.q_scale.q_min_steps) as u8;
+                self.board
+                    .set_reward_trace(self.block_core, RewardChannelIdx(0), r1)
+                    .map_err(BmuChipSingleError::Chip)?;
+                self.inputs.currents.push(CurrentInjection {
+                    core: self.block_core,
+                    compartment: CompartmentIdx(action as u32),
+                    current: READOUT_TEACHER_CURRENT,
+                });
+                if let Some(k) = redrive {
+                    self.drive(k);
+                }
+                self.run_step()
+            }
+        }
+    }
+
     /// One environment step with the discount in the readouts' membrane time constant:
     /// 1. drive s′ and make the readouts spike (their v restarts from 0);
     /// 2. Q(s′, ·) arrives: u gives the greedy read, v = Q(s′, ·);
@@ -866,21 +897,7 @@ impl BmuChipSingleAgent {
         let discounted = self.discounted_value_of_membranes()?;
         let bootstrap = if self.options.terminal_bootstrap || !t.terminated { discounted } else { 0.0 };
         let target = self.target_steps_of(t.reward + bootstrap);
-        match self.options.update {
-            BmuUpdateMode::Host => self.host_update(i, t.action, target)?,
-            BmuUpdateMode::OnChip => {
-                let r1 = (target - self.options.q_scale.q_min_steps) as u8;
-                self.board
-                    .set_reward_trace(self.block_core, RewardChannelIdx(0), r1)
-                    .map_err(BmuChipSingleError::Chip)?;
-                self.inputs.currents.push(CurrentInjection {
-                    core: self.block_core,
-                    compartment: CompartmentIdx(t.action as u32),
-                    current: READOUT_TEACHER_CURRENT,
-                });
-                self.run_step()?;
-            }
-        }
+        self.write_target(i, t.action, target, None)?;
         if k == i {
             self.read(k)?;
         }
@@ -936,26 +953,7 @@ impl gym::Agent for BmuChipSingleAgent {
         self.run_read_step(k)?;
         let bootstrap = (self.options.terminal_bootstrap || !t.terminated).then(|| self.max_last_read());
         let target = self.target_steps(t.reward, bootstrap);
-        match self.options.update {
-            BmuUpdateMode::Host => self.host_update(i, t.action, target)?,
-            BmuUpdateMode::OnChip => {
-                // The learning step: s's axons (x0) and a spike of readout a (y0) gate exactly
-                // synapse (s, a); r1 carries the target for this one-step epoch.
-                let r1 = (target - self.options.q_scale.q_min_steps) as u8;
-                self.board
-                    .set_reward_trace(self.block_core, RewardChannelIdx(0), r1)
-                    .map_err(BmuChipSingleError::Chip)?;
-                self.inputs.currents.push(CurrentInjection {
-                    core: self.block_core,
-                    compartment: CompartmentIdx(t.action as u32),
-                    current: READOUT_TEACHER_CURRENT,
-                });
-                if self_loop {
-                    self.drive(k);
-                }
-                self.run_step()?;
-            }
-        }
+        self.write_target(i, t.action, target, self_loop.then_some(k))?;
         if self_loop {
             // Read again with the updated synapse, so the action sees it.
             self.run_read_step(k)?;
