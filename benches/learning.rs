@@ -9,7 +9,9 @@
 //! * `delivery`: a board with the same synapses, none plastic; elements = synaptic events.
 //! * `step_with_learning`: the same board with the synapses plastic; elements = synapse updates.
 //! * `learning_epoch`: the difference of the two (what learning adds to a step), printed at the
-//!   end as the ratio `learning time per update / delivery time per event` (target <= 3).
+//!   end as the ratio `learning time per update / delivery time per event` (target <= 3). Both
+//!   sides are timed step by step on interleaved rounds, keeping each step's fastest round, so
+//!   that another process taking the CPU inflates neither.
 //!
 //! `cargo bench --bench learning` (or `-- --quick`).
 
@@ -127,6 +129,20 @@ fn time_steps(board: &mut Board, inputs: &[HostInputs], rounds: usize) -> (f64, 
     )
 }
 
+/// Times every step of `inputs` on its own, keeping in `best[i]` the fastest time of step `i` seen;
+/// returns the total time of the pass.
+fn time_each_step(board: &mut Board, inputs: &[HostInputs], best: &mut [f64]) -> f64 {
+    let mut total = 0.0;
+    for (i, input) in inputs.iter().enumerate() {
+        let start = std::time::Instant::now();
+        board.step(input).expect("bench inputs are valid");
+        let t = start.elapsed().as_secs_f64();
+        best[i] = best[i].min(t);
+        total += t;
+    }
+    total
+}
+
 fn bench_learning(c: &mut Criterion) {
     let inputs = inputs();
     let mut group = c.benchmark_group("learning");
@@ -149,7 +165,8 @@ fn bench_learning(c: &mut Criterion) {
     group.finish();
 
     // The ratio, measured in this run on interleaved rounds so that the machine's load hits
-    // both sides alike.
+    // both sides alike. Each step is timed on its own and the fastest of the rounds kept, so a
+    // step that lost the CPU to another process (the machine is shared) does not count.
     // A baseline without axon spikes (same forced currents) isolates delivery from the
     // compartment update that every step pays.
     let no_axons: Vec<HostInputs> =
@@ -157,34 +174,48 @@ fn bench_learning(c: &mut Criterion) {
     let mut baseline = board(false);
     let mut without = board(false);
     let mut with = board(true);
-    let (mut t_base, mut t_without, mut t_with, mut events, mut updates) = (0.0, 0.0, 0.0, 0.0, 0.0);
-    const ROUNDS: usize = 5;
+    let (mut best_base, mut best_without, mut best_with) =
+        (vec![f64::INFINITY; STEPS], vec![f64::INFINITY; STEPS], vec![f64::INFINITY; STEPS]);
+    let (mut events, mut updates) = (0.0, 0.0);
+    // Mean step times over all rounds (the estimate earlier versions of this bench printed).
+    let (mut mean_base, mut mean_without, mut mean_with) = (0.0, 0.0, 0.0);
+    const ROUNDS: usize = 15;
+    let per_step = 1.0 / (ROUNDS * STEPS) as f64;
     for _ in 0..ROUNDS {
-        let (t, _, _) = time_steps(&mut baseline, &no_axons, 1);
-        t_base += t / ROUNDS as f64;
-        let (t, e, _) = time_steps(&mut without, &inputs, 1);
-        t_without += t / ROUNDS as f64;
-        events += e / ROUNDS as f64;
-        let (t, _, u) = time_steps(&mut with, &inputs, 1);
-        t_with += t / ROUNDS as f64;
-        updates += u / ROUNDS as f64;
+        mean_base += time_each_step(&mut baseline, &no_axons, &mut best_base) * per_step;
+        let before = without.total_counters().synaptic_events;
+        mean_without += time_each_step(&mut without, &inputs, &mut best_without) * per_step;
+        events += (without.total_counters().synaptic_events - before) as f64 * per_step;
+        let before = with.total_counters().learning_updates;
+        mean_with += time_each_step(&mut with, &inputs, &mut best_with) * per_step;
+        updates += (with.total_counters().learning_updates - before) as f64 * per_step;
     }
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    let (t_base, t_without, t_with) = (mean(&best_base), mean(&best_without), mean(&best_with));
     let spikes_per_step = with.total_counters().spikes as f64 / (ROUNDS * STEPS) as f64;
     assert!(spikes_per_step > 0.0, "the forced compartments must spike (post spikes drive y0)");
-    let learning = (t_with - t_without).max(0.0);
-    let per_update = learning / updates.max(1.0);
-    let delivery = (t_without - t_base).max(1e-12);
-    let per_event = delivery / events.max(1.0);
+    let ratio = |t_base: f64, t_without: f64, t_with: f64| {
+        let learning = (t_with - t_without).max(0.0);
+        let per_update = learning / updates.max(1.0);
+        let delivery = (t_without - t_base).max(1e-12);
+        let per_event = delivery / events.max(1.0);
+        (delivery, per_event, learning, per_update, per_update / per_event)
+    };
+    let (delivery, per_event, learning, per_update, best_ratio) = ratio(t_base, t_without, t_with);
+    // Under load the mean delivery difference can come out at or below zero: no ratio then.
+    let mean_ratio = match ratio(mean_base, mean_without, mean_with) {
+        (delivery, .., r) if delivery > 1e-9 => format!("{r:.2}"),
+        _ => "undefined".to_string(),
+    };
     eprintln!(
         "learning bench: {events:.0} synaptic events/step delivered in {:.1} us/step ({:.2} ns/event); \
          learning adds {:.1} us/step for {updates:.0} synapse updates ({:.2} ns/update); \
-         learning epoch / delivery of the same number of events = {:.2} (target <= 3); \
-         {spikes_per_step:.1} post spikes/step",
+         learning epoch / delivery of the same number of events = {best_ratio:.2} (target <= 3; \
+         {mean_ratio} from the mean step times); {spikes_per_step:.1} post spikes/step",
         delivery * 1e6,
         per_event * 1e9,
         learning * 1e6,
         per_update * 1e9,
-        per_update / per_event,
     );
 }
 

@@ -10,10 +10,12 @@
 //! - agents (synaptic-Q, Q-table, BMU float, BMU per-ensemble on chip, BMU single ensemble on chip
 //!   with host and with on-chip updates, DDQN): two seeds trained one after the other on one
 //!   thread and side by side on two give identical returns, statistics, topology (and DDQN
-//!   parameters). The chip agents build their boards with fixed `BoardOptions`, so the idle skip
-//!   is checked on the board each of them built: its image after training is stepped under all
-//!   four option combinations.
-//! - `bmu reproduce` at `--threads 1` and `2` is covered by crates/cli/tests/reproduce.rs.
+//!   parameters). The chip agents are also trained under all four board settings (their options'
+//!   `board_threads` 1 and 2, `skip_idle` on and off): per-episode returns, statistics, topology
+//!   (with every Q weight) and the final board's `state_hash` are identical; and the board each
+//!   of them built is stepped again under the four combinations.
+//! - `bmu reproduce` at `--threads 1` and `2` is covered by crates/cli/tests/reproduce.rs, with the
+//!   idle skip on and off by a unit test in crates/cli/src/cmd/reproduce.rs.
 //!
 //! Sizes are small (tens of episodes): the point is equality, not learning.
 
@@ -386,6 +388,87 @@ fn bmu_chip_single_host_and_on_chip_are_the_same_at_1_and_2_threads_and_their_bo
         train(&mut agent, 0, 40, 500);
         let image = image_of(agent.board());
         image_runs_identically(&format!("bmu-chip-single {update:?} board"), &spec, &image, 150, 0);
+    }
+}
+
+/// `run(threads, skip_idle)` under every combination of [`CHIP_MODES`] gives what `run(1, true)`
+/// gives (the defaults).
+fn same_under_every_board_mode(what: &str, run: impl Fn(usize, bool) -> String) {
+    let reference = run(1, true);
+    for (threads, skip_idle) in CHIP_MODES {
+        let other = run(threads, skip_idle);
+        assert!(
+            other == reference,
+            "{what}: training differs at board_threads={threads} skip_idle={skip_idle}:\n{reference}\n{other}"
+        );
+    }
+}
+
+/// The board an agent built runs with the options its configuration carries (else the
+/// comparison would compare a setting with itself).
+fn assert_board_runs_with(what: &str, board: &Board, threads: usize, skip_idle: bool) {
+    let o = board.options();
+    assert!(o.threads == threads && o.skip_idle_cores == skip_idle, "{what}: board options {o:?}");
+    if threads > 1 {
+        assert!(
+            board.n_cores() >= 2 * o.min_cores_per_thread,
+            "{what}: {} cores never step in parallel",
+            board.n_cores()
+        );
+    }
+}
+
+#[test]
+fn bmu_chip_per_ensemble_trains_identically_with_and_without_the_idle_skip_at_1_and_2_board_threads() {
+    // Under pack, cores of 32 compartments (16 ensembles), so that the states span several cores.
+    let mut small_cores = BoardSpec::loihi1();
+    small_cores.chip.core.max_compartments = 32;
+    for (allocator, board) in
+        [(compiler::Allocator::CorePerBlock, BoardSpec::loihi1()), (compiler::Allocator::Pack, small_cores)]
+    {
+        let what = format!("bmu-chip-per-ensemble {}", allocator.name());
+        same_under_every_board_mode(&what, |threads, skip_idle| {
+            let options = BmuChipEnsembleOptions {
+                allocator,
+                board: board.clone(),
+                seed: 3,
+                board_threads: threads,
+                board_min_cores_per_thread: 1,
+                skip_idle,
+                ..BmuChipEnsembleOptions::default()
+            };
+            let mut agent = BmuChipEnsembleAgent::new(options).unwrap();
+            let fingerprint = graph_fingerprint(&mut agent, 3, 30);
+            let board = &agent.live().board;
+            assert_board_runs_with(&what, board, threads, skip_idle);
+            format!("{fingerprint}\n{:?}\n{:x}", agent.episode_counts(), board.state_hash())
+        });
+    }
+}
+
+#[test]
+fn bmu_chip_single_host_and_on_chip_train_identically_with_and_without_the_idle_skip_at_1_and_2_board_threads(
+) {
+    // Cores of 48 compartments, so that the grown block spans several cores and two board threads
+    // really step cores side by side.
+    let mut spec = BoardSpec::loihi1();
+    spec.chip.core.max_compartments = 48;
+    for update in [BmuUpdateMode::Host, BmuUpdateMode::OnChip] {
+        let what = format!("bmu-chip-single {update:?}");
+        same_under_every_board_mode(&what, |threads, skip_idle| {
+            let options = BmuChipSingleOptions {
+                update,
+                block: agents::BlockSizing::Grow { compartments: 24 },
+                board_threads: threads,
+                board_min_cores_per_thread: 1,
+                skip_idle,
+                ..BmuChipSingleOptions::default()
+            };
+            let mut agent = BmuChipSingleAgent::new(options, &spec, 5).unwrap();
+            let fingerprint = graph_fingerprint(&mut agent, 5, 30);
+            assert_board_runs_with(&what, agent.board(), threads, skip_idle);
+            format!("{fingerprint}\n{:?}\n{:x}", agent.episode_counts(), agent.board().state_hash())
+        });
     }
 }
 

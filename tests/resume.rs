@@ -3,38 +3,17 @@
 //! runs with damaged checkpoints all end with the result files of an uninterrupted run, byte for
 //! byte apart from keys naming a time.
 //!
-//! The root package does not depend on `bmu-cli`, so the binary is found next to this test's own
-//! executable (`target/<profile>/bmu`) and built with the same cargo and profile if missing.
+//! The binary is found (and built) by `tests/support/bmu_binary.rs`.
+
+#[path = "support/bmu_binary.rs"]
+mod bmu_binary;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
-use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
-fn bmu_binary() -> &'static Path {
-    static BINARY: OnceLock<PathBuf> = OnceLock::new();
-    BINARY.get_or_init(|| {
-        let exe = std::env::current_exe().expect("the test knows its own path");
-        // target/<profile>/deps/resume-<hash>
-        let profile_dir =
-            exe.parent().and_then(Path::parent).expect("test binary under target/<profile>/deps");
-        let binary = profile_dir.join(format!("bmu{}", std::env::consts::EXE_SUFFIX));
-        let target_dir = profile_dir.parent().expect("target dir");
-        let release = profile_dir.file_name().is_some_and(|n| n == "release");
-        // Always ask cargo: it rebuilds only when the sources changed, so the binary is never stale.
-        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".to_owned());
-        let mut build = Command::new(cargo);
-        build.args(["build", "-p", "bmu-cli", "--bin", "bmu"]).env("CARGO_TARGET_DIR", target_dir);
-        if release {
-            build.arg("--release");
-        }
-        let status = build.status().expect("cargo runs");
-        assert!(status.success(), "cannot build bmu");
-        assert!(binary.exists(), "no bmu at {}", binary.display());
-        binary
-    })
-}
+use bmu_binary::bmu_binary;
 
 fn scratch(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("bmu-resume-{}-{name}", std::process::id()));
@@ -47,10 +26,15 @@ fn bmu(args: &[&str]) -> Output {
 }
 
 fn ok(args: &[&str]) -> Output {
+    exits_with(args, 0)
+}
+
+/// Runs bmu and checks its exit code (3: a chip ran out, every result written first).
+fn exits_with(args: &[&str], code: i32) -> Output {
     let out = bmu(args);
     assert!(
-        out.status.success(),
-        "bmu {args:?}: {:?}\nstderr: {}",
+        out.status.code() == Some(code),
+        "bmu {args:?}: {:?}, expected exit code {code}\nstderr: {}",
         out.status,
         String::from_utf8_lossy(&out.stderr)
     );
@@ -151,17 +135,23 @@ fn train_args<'a>(agent: &'a str, out: &'a str, extra: &[&'a str]) -> Vec<&'a st
 }
 
 fn cut_and_resume(agent: &str, extra: &[&str], every: &str) {
-    let reference = scratch(&format!("{agent}-reference"));
-    let cut = scratch(&format!("{agent}-cut"));
+    cut_and_resume_exiting(agent, extra, every, 0, agent);
+}
+
+/// [`cut_and_resume`] of a run whose every start exits with `code`; `name` tells the scratch
+/// folders of one agent's variants apart.
+fn cut_and_resume_exiting(agent: &str, extra: &[&str], every: &str, code: i32, name: &str) {
+    let reference = scratch(&format!("{name}-reference"));
+    let cut = scratch(&format!("{name}-cut"));
     let (r, c) = (reference.to_str().unwrap(), cut.to_str().unwrap());
-    ok(&train_args(agent, r, extra));
+    exits_with(&train_args(agent, r, extra), code);
     let mut with_checkpoints = extra.to_vec();
     with_checkpoints.extend_from_slice(&["--checkpoint-every", every]);
-    ok(&train_args(agent, c, &with_checkpoints));
+    exits_with(&train_args(agent, c, &with_checkpoints), code);
     assert_same_results(&reference, &cut);
     // Cut seed 0 back to its older checkpoint (seed 1 keeps its final one) and resume.
     cut_back(&cut, 0);
-    let out = ok(&["train", "--resume", c]);
+    let out = exits_with(&["train", "--resume", c], code);
     assert_same_results(&reference, &cut);
     // A finished run exits 0 and changes nothing.
     let before = result_files(&cut);
@@ -195,6 +185,41 @@ fn bmu_chip_single_cut_at_a_checkpoint_resumes_to_identical_results() {
 #[test]
 fn bmu_chip_single_on_chip_learning_resumes_to_identical_results() {
     cut_and_resume("bmu-chip-single", &["--episodes", "6", "--max-steps", "50", "--update", "on-chip"], "2");
+}
+
+/// The float BMU: every state's simulator and encoders are in the checkpoint, and the encoder-init
+/// stream is replayed to where it was.
+#[test]
+fn bmu_float_cut_at_a_checkpoint_resumes_to_identical_results() {
+    cut_and_resume("bmu-float", &["--episodes", "11", "--max-steps", "60"], "3");
+}
+
+/// One ensemble per state spawned onto the running chip: the board and the compiler's accounts
+/// (`compiler::Live`) are in the checkpoint, so ensembles spawned after the resume land where the
+/// uninterrupted run put them. Under `pack` several ensembles share a core.
+#[test]
+fn bmu_chip_per_ensemble_cut_at_a_checkpoint_resumes_to_identical_results() {
+    cut_and_resume("bmu-chip-per-ensemble", &["--episodes", "13", "--max-steps", "60"], "5");
+    cut_and_resume_exiting(
+        "bmu-chip-per-ensemble",
+        &["--episodes", "13", "--max-steps", "80", "--allocator", "pack"],
+        "4",
+        0,
+        "bmu-chip-per-ensemble-pack",
+    );
+}
+
+/// Core-per-block runs out of cores at the 129th state (exit code 3): a seed resumed from before
+/// the run-out runs out at the same step, with the same results and error.
+#[test]
+fn bmu_chip_per_ensemble_running_out_of_cores_resumes_to_the_same_run_out() {
+    cut_and_resume_exiting(
+        "bmu-chip-per-ensemble",
+        &["--episodes", "100"],
+        "3",
+        3,
+        "bmu-chip-per-ensemble-run-out",
+    );
 }
 
 /// SplitMix64, for kill times that differ from run to run of the suite but are reproducible from
@@ -240,6 +265,8 @@ fn killed_at_random_moments(agent: &str, extra: &[&str], every: &str, max_wait_m
     let reference = scratch(&format!("{agent}-kill-reference"));
     let killed = scratch(&format!("{agent}-killed"));
     let (r, k) = (reference.to_str().unwrap(), killed.to_str().unwrap());
+    // The first test to ask builds the binary: not part of a run's time.
+    bmu_binary();
     let started = Instant::now();
     ok(&train_args(agent, r, extra));
     // Kill times spread over the length of a whole run, so that most starts are cut.
@@ -251,10 +278,21 @@ fn killed_at_random_moments(agent: &str, extra: &[&str], every: &str, max_wait_m
     let resume = ["train", "--resume", k];
     let mut kills = 0;
     let wait = |rng: &mut u64| Duration::from_millis(5 + splitmix(rng) % max_wait_ms);
+    // The first start is cut within the first half of a whole run's time. On a loaded machine
+    // the reference run may have been slower than this start, which then finishes uncut: begin
+    // again from an empty folder, cutting sooner each time.
+    let mut cut_within_ms = (whole_run_ms / 2).max(1);
+    loop {
+        let cut = Duration::from_millis(2 + splitmix(&mut rng) % cut_within_ms);
+        if run_and_kill(&first, cut) {
+            kills += 1;
+            break;
+        }
+        assert!(cut_within_ms > 1, "no start of {agent} could be cut");
+        let _ = std::fs::remove_dir_all(&killed);
+        cut_within_ms /= 2;
+    }
     // The first start may be killed before it wrote run.ron: start again until it exists.
-    // The first start is always cut within the first half of a whole run's time.
-    let half = Duration::from_millis(2 + splitmix(&mut rng) % (whole_run_ms / 2).max(1));
-    kills += run_and_kill(&first, half) as usize;
     while !killed.join("run.ron").exists() {
         kills += run_and_kill(&first, wait(&mut rng)) as usize;
     }
@@ -291,6 +329,16 @@ fn synaptic_q_killed_at_random_moments_resumes_to_identical_results() {
 #[test]
 fn bmu_chip_single_killed_at_random_moments_resumes_to_identical_results() {
     killed_at_random_moments("bmu-chip-single", &["--episodes", "16", "--max-steps", "60"], "1", 20);
+}
+
+#[test]
+fn bmu_chip_per_ensemble_killed_at_random_moments_resumes_to_identical_results() {
+    killed_at_random_moments("bmu-chip-per-ensemble", &["--episodes", "40", "--max-steps", "100"], "1", 20);
+}
+
+#[test]
+fn bmu_float_killed_at_random_moments_resumes_to_identical_results() {
+    killed_at_random_moments("bmu-float", &["--episodes", "30", "--max-steps", "100"], "1", 20);
 }
 
 #[test]
@@ -344,14 +392,69 @@ fn damaged_checkpoints_fall_back_or_are_refused_naming_the_file() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// Checkpoints whose frame is intact but whose per-ensemble agent or `compiler::Live` has been
+/// edited (a forged payload, re-framed with a valid checksum) are refused with exit code 1 naming
+/// the file, never trusted into a panic.
 #[test]
-fn agents_without_snapshots_refuse_checkpoints_before_writing() {
+fn forged_per_ensemble_checkpoints_are_refused_naming_the_file() {
+    let dir = scratch("forged");
+    let d = dir.to_str().unwrap();
+    let extra = ["--episodes", "6", "--max-steps", "60", "--checkpoint-every", "2"];
+    ok(&train_args("bmu-chip-per-ensemble", d, &extra));
+    cut_back(&dir, 0);
+    let files = checkpoints(&dir, 0);
+    assert_eq!(files.len(), 1, "{files:?}");
+    let original = std::fs::read(&files[0]).unwrap();
+    // Edited as text: a JSON value tree would turn the 128-bit PRNG states into floats.
+    let payload = String::from_utf8(chip::decode_frame(&original, *b"TRNS").unwrap().to_vec()).unwrap();
+    // What is forged, and how the payload text is edited.
+    type Forgery = (&'static str, fn(&str) -> String);
+    let forgeries: [Forgery; 3] = [
+        ("an ensemble on a missing core", |p| {
+            p.replacen("\"sites\":[{\"core\":0,", "\"sites\":[{\"core\":9999,", 1)
+        }),
+        ("a placement missing", |p| {
+            // The first placement is `{"core":{"chip":c,"core":k},"compartment_offset":o}`.
+            let start = p.find("\"placements\":[{").unwrap() + "\"placements\":[".len();
+            let first_close = start + p[start..].find('}').unwrap() + 1;
+            let end = first_close + p[first_close..].find('}').unwrap() + 1;
+            let end = if p[end..].starts_with(',') { end + 1 } else { end };
+            format!("{}{}", &p[..start], &p[end..])
+        }),
+        ("a population label of another population", |p| {
+            // `"population_of":[["label",index],...`: the first index becomes 12345.
+            let start = p.find("\"population_of\":[[\"").unwrap();
+            let index = start + p[start..].find("\",").unwrap() + 2;
+            let digits = p[index..].find(|c: char| !c.is_ascii_digit()).unwrap();
+            format!("{}12345{}", &p[..index], &p[index + digits..])
+        }),
+    ];
+    for (what, forge) in forgeries {
+        let edited = forge(&payload);
+        assert_ne!(edited, payload, "{what}: the forgery changed nothing");
+        let bytes = chip::encode_frame(*b"TRNS", edited.as_bytes());
+        std::fs::write(&files[0], bytes).unwrap();
+        let out = bmu(&["train", "--resume", d]);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{what}: {stderr}");
+        assert!(stderr.contains(&*files[0].file_name().unwrap().to_string_lossy()), "{what}: {stderr}");
+        assert!(!stderr.contains("panicked"), "{what}: {stderr}");
+        assert!(!dir.join("summary.json").exists(), "{what}");
+    }
+    // The untouched checkpoint still resumes.
+    std::fs::write(&files[0], &original).unwrap();
+    ok(&["train", "--resume", d]);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn checkpoints_every_zero_episodes_are_refused_before_writing() {
     let dir = scratch("refused");
     let d = dir.to_str().unwrap();
-    let out = bmu(&train_args("bmu-chip-per-ensemble", d, &["--episodes", "2", "--checkpoint-every", "1"]));
-    assert_eq!(out.status.code(), Some(1));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("--checkpoint-every"));
-    assert!(!dir.join("run.ron").exists());
-    let out = bmu(&train_args("synaptic-q", d, &["--episodes", "2", "--checkpoint-every", "0"]));
-    assert_eq!(out.status.code(), Some(1));
+    for agent in ["synaptic-q", "bmu-chip-per-ensemble", "bmu-float"] {
+        let out = bmu(&train_args(agent, d, &["--episodes", "2", "--checkpoint-every", "0"]));
+        assert_eq!(out.status.code(), Some(1), "{agent}");
+        assert!(String::from_utf8_lossy(&out.stderr).contains("--checkpoint-every"), "{agent}");
+        assert!(!dir.join("run.ron").exists(), "{agent}");
+    }
 }

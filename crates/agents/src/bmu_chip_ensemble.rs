@@ -45,7 +45,9 @@ use gym::{
     derive_seed, ConvergenceCriteria, Discretizer, DiscretizerConfig, DiscretizerError, Obs, Transition,
 };
 
-use crate::bmu_chip_single::BmuEpisodeCounts;
+use crate::bmu_chip_single::{
+    default_board_min_cores_per_thread, default_board_threads, default_skip_idle, BmuEpisodeCounts,
+};
 use crate::chip_usage::board_core_utilization;
 use crate::graph::{NeuronId, TransitionGraph};
 use crate::metrics::{
@@ -69,7 +71,7 @@ pub const SEED_PURPOSE_BMU_ENSEMBLE_CHIP: u64 = 0x424d_5545_4348; // "BMUECH"
 pub const BMU_ENSEMBLE_NETWORK: &str = "bmu_chip_per_ensemble";
 
 /// Options of [`BmuChipEnsembleAgent`].
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct BmuChipEnsembleOptions {
     pub discretizer: DiscretizerConfig,
     /// b: compartments per ensemble, one per action.
@@ -91,6 +93,19 @@ pub struct BmuChipEnsembleOptions {
     pub criteria: ConvergenceCriteria,
     /// Master seed of the agent's random choices (the initial Q).
     pub seed: u64,
+    /// Worker threads stepping the board's cores (`chip::BoardOptions::threads`; 0 = all
+    /// available). Speed only: results never depend on it (tests/determinism.rs). Default 1,
+    /// since `bmu train` already runs its seeds in parallel.
+    #[serde(default = "default_board_threads")]
+    pub board_threads: usize,
+    /// Cores each worker must get before stepping goes parallel
+    /// (`chip::BoardOptions::min_cores_per_thread`). Speed only.
+    #[serde(default = "default_board_min_cores_per_thread")]
+    pub board_min_cores_per_thread: usize,
+    /// Leave out the updates of idle cores and idle compartments (`chip::BoardOptions::skip_idle_cores`).
+    /// Speed only: bit-identical either way (tests/determinism.rs). Default on.
+    #[serde(default = "default_skip_idle")]
+    pub skip_idle: bool,
 }
 
 impl Default for BmuChipEnsembleOptions {
@@ -107,6 +122,9 @@ impl Default for BmuChipEnsembleOptions {
             terminal_bootstrap: false,
             criteria: ConvergenceCriteria::default(),
             seed: 0,
+            board_threads: default_board_threads(),
+            board_min_cores_per_thread: default_board_min_cores_per_thread(),
+            skip_idle: default_skip_idle(),
         }
     }
 }
@@ -148,7 +166,7 @@ impl BmuChipEnsembleError {
 }
 
 /// Where one state's ensemble lives on the board.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, serde::Serialize, serde::Deserialize)]
 struct EnsembleSite {
     core: CoreSlot,
     first_compartment: u32,
@@ -157,7 +175,10 @@ struct EnsembleSite {
     source: HostSourceIdx,
 }
 
-/// The one-ensemble-per-state BMU agent on the emulated chip.
+/// The one-ensemble-per-state BMU agent on the emulated chip. Its serde form (a training
+/// checkpoint) holds everything, the running board and the compiler's accounts included; check a
+/// deserialized agent with [`check_restored`](Self::check_restored) before using it.
+#[derive(serde::Serialize, serde::Deserialize)]
 pub struct BmuChipEnsembleAgent {
     options: BmuChipEnsembleOptions,
     discretizer: Discretizer,
@@ -178,6 +199,8 @@ pub struct BmuChipEnsembleAgent {
     episode: usize,
     counts: BmuEpisodeCounts,
     history: Vec<BmuEpisodeCounts>,
+    /// Published constants, not state: a restored agent uses the current table.
+    #[serde(skip)]
     energy: EnergyTable,
 }
 
@@ -235,6 +258,9 @@ impl BmuChipEnsembleAgent {
         // seeded from the run's seed, so that no stream is shared by all runs.
         let board_options = BoardOptions {
             master_seed: derive_seed(options.seed, SEED_PURPOSE_BMU_ENSEMBLE_CHIP),
+            threads: options.board_threads,
+            min_cores_per_thread: options.board_min_cores_per_thread,
+            skip_idle_cores: options.skip_idle,
             ..BoardOptions::default()
         };
         let mut live = Live::start(compiled, &net, board_options).map_err(BmuChipEnsembleError::Compiler)?;
@@ -285,6 +311,49 @@ impl BmuChipEnsembleAgent {
     pub fn initial_q_mants(&self) -> &[i32] {
         &self.initial_mants
     }
+    /// Checks that a deserialized agent (a training checkpoint) is one this code could have built:
+    /// one ensemble per graph state, each on a core, compartments, synapse entry and host source
+    /// of the board, and per-action vectors of the right length. The board and the compiler's
+    /// accounts were checked when they were read.
+    pub fn check_restored(&self) -> Result<(), BmuChipEnsembleError> {
+        let bad = |m: String| Err(BmuChipEnsembleError::BadOption(format!("restored agent: {m}")));
+        let n = self.options.n_actions;
+        if self.sites.len() != self.graph.n_neurons() {
+            return bad(format!("{} ensembles for {} states", self.sites.len(), self.graph.n_neurons()));
+        }
+        if self.initial_mants.len() != self.sites.len() * n {
+            return bad(format!(
+                "{} initial Q values for {} states",
+                self.initial_mants.len(),
+                self.sites.len()
+            ));
+        }
+        if self.readout_perturbation.len() != n || self.last_read.len() != n {
+            return bad(format!("per-action vectors are not {n} long"));
+        }
+        if self.options.board != *self.live.board.spec() {
+            return bad("its board is not the one its options name".into());
+        }
+        let known = |id: Option<NeuronId>| id.is_none_or(|id| id.index() < self.sites.len());
+        if !known(self.last_read_state) || !known(self.current.map(|(_, id)| id)) {
+            return bad("it names a state it does not have".into());
+        }
+        let n_sources = self.live.board.host_sources().len();
+        for (k, site) in self.sites.iter().enumerate() {
+            let Some(image) = self.live.board.core_image(site.core) else {
+                return bad(format!("state {k} is on core slot {}, which the board lacks", site.core));
+            };
+            let fits = (site.first_compartment as usize)
+                .checked_add(n)
+                .is_some_and(|end| end <= image.compartments.len());
+            if !fits || site.entry.index() >= image.synapse_entries.len() || site.source.index() >= n_sources
+            {
+                return bad(format!("state {k}'s ensemble is not on the board"));
+            }
+        }
+        Ok(())
+    }
+
     /// Chip steps per environment step, when no self-loop forces a re-read.
     pub fn chip_steps_per_env_step(&self) -> u64 {
         BMU_ENSEMBLE_CHIP_STEPS_PER_ENV_STEP

@@ -171,6 +171,29 @@ pub struct BmuChipSingleOptions {
     /// chip step per environment step (docs/bmu-chip.md). false (default): the host multiplies by γ.
     #[serde(default)]
     pub discount_in_time_constant: bool,
+    /// Worker threads stepping the board's cores (`chip::BoardOptions::threads`; 0 = all
+    /// available). Speed only: results never depend on it (tests/determinism.rs). Default 1,
+    /// since `bmu train` already runs its seeds in parallel.
+    #[serde(default = "default_board_threads")]
+    pub board_threads: usize,
+    /// Cores each worker must get before stepping goes parallel
+    /// (`chip::BoardOptions::min_cores_per_thread`). Speed only.
+    #[serde(default = "default_board_min_cores_per_thread")]
+    pub board_min_cores_per_thread: usize,
+    /// Leave out the updates of idle cores and idle compartments (`chip::BoardOptions::skip_idle_cores`).
+    /// Speed only: bit-identical either way (tests/determinism.rs). Default on.
+    #[serde(default = "default_skip_idle")]
+    pub skip_idle: bool,
+}
+
+pub(crate) fn default_board_threads() -> usize {
+    BoardOptions::default().threads
+}
+pub(crate) fn default_board_min_cores_per_thread() -> usize {
+    BoardOptions::default().min_cores_per_thread
+}
+pub(crate) fn default_skip_idle() -> bool {
+    BoardOptions::default().skip_idle_cores
 }
 
 impl Default for BmuChipSingleOptions {
@@ -187,6 +210,9 @@ impl Default for BmuChipSingleOptions {
             terminal_bootstrap: false,
             criteria: ConvergenceCriteria::default(),
             discount_in_time_constant: false,
+            board_threads: default_board_threads(),
+            board_min_cores_per_thread: default_board_min_cores_per_thread(),
+            skip_idle: default_skip_idle(),
         }
     }
 }
@@ -436,6 +462,9 @@ impl BmuChipSingleAgent {
         // Each run seed gets its own chip streams (stochastic rounding of on-chip updates).
         let board_options = BoardOptions {
             master_seed: derive_seed(seed, SEED_PURPOSE_BMU_SINGLE_CHIP),
+            threads: options.board_threads,
+            min_cores_per_thread: options.board_min_cores_per_thread,
+            skip_idle_cores: options.skip_idle,
             ..BoardOptions::default()
         };
         let board = Board::new(spec, image, board_options).map_err(|e| Self::chip_error(e, "", 0, ""))?;
@@ -520,6 +549,50 @@ impl BmuChipSingleAgent {
 
     pub fn options(&self) -> &BmuChipSingleOptions {
         &self.options
+    }
+    /// Checks that a deserialized agent (a training checkpoint) is one this code could have built:
+    /// one site per graph state, each on a compartment of the board with one synapse entry of the
+    /// block core per action, the readouts and pre-wired slots inside the block core, per-action
+    /// vectors of the right length. The board itself was checked when it was read.
+    pub fn check_restored(&self) -> Result<(), BmuChipSingleError> {
+        let bad = |m: String| Err(BmuChipSingleError::BadOption(format!("restored agent: {m}")));
+        let n = self.options.n_actions;
+        if self.graph.n_actions() != n || self.discretizer.config() != &self.options.discretizer {
+            return bad("its discretizer or graph is not the one its options name".into());
+        }
+        if self.sites.len() != self.graph.n_neurons() {
+            return bad(format!("{} sites for {} states", self.sites.len(), self.graph.n_neurons()));
+        }
+        if self.readout_bias.len() != n || self.last_read.len() != n {
+            return bad(format!("per-action vectors are not {n} long"));
+        }
+        if self.spec != *self.board.spec() {
+            return bad("its board is not built for its chip config".into());
+        }
+        let known = |id: Option<NeuronId>| id.is_none_or(|id| id.index() < self.sites.len());
+        if !known(self.last_read_state) || !known(self.current.map(|(_, id)| id)) {
+            return bad("it names a state it does not have".into());
+        }
+        let Some(block) = self.board.core_image(self.block_core) else {
+            return bad(format!("its block is on core slot {}, which the board lacks", self.block_core));
+        };
+        let prewired_fit = self.prewired.checked_add(n).is_some_and(|c| c <= block.compartments.len())
+            && self.prewired.checked_mul(n).is_some_and(|e| e <= block.synapse_entries.len());
+        if !prewired_fit || self.options.block.compartments() != self.prewired + n {
+            return bad(format!("{} pre-wired states do not fit its block", self.prewired));
+        }
+        for (k, site) in self.sites.iter().enumerate() {
+            let on_board = self
+                .board
+                .core_image(site.core)
+                .is_some_and(|image| site.compartment.index() < image.compartments.len());
+            let entries_fit = site.entries.len() == n
+                && site.entries.iter().all(|e| e.index() < block.synapse_entries.len());
+            if !on_board || !entries_fit {
+                return bad(format!("state {k}'s site is not on the board"));
+            }
+        }
+        Ok(())
     }
     pub fn graph(&self) -> &TransitionGraph {
         &self.graph

@@ -32,7 +32,7 @@ use crate::graph::{NeuronId, TransitionGraph};
 use crate::metrics::{
     greedy_first, topology_from, ParameterCount, TopologyRecorder, TopologyReport, TopologySnapshot,
 };
-use crate::synaptic_q::{PcgQInit, QInit, QInitSource, SEED_PURPOSE_Q_INIT};
+use crate::synaptic_q::{ListedQInit, PcgQInit, QInit, QInitSource, SEED_PURPOSE_Q_INIT};
 
 /// How the activity of a neuron is read from its spikes in the readout window.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
@@ -157,7 +157,7 @@ pub enum BmuFloatError {
 }
 
 /// One state's ensemble: its own simulator (a component of the network), ids and encoders.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 struct Ensemble {
     sim: Simulator,
     population: PopulationId,
@@ -168,11 +168,18 @@ struct Ensemble {
 }
 
 /// Algorithm 2 with LIF ensembles in the float simulator. See the module documentation.
+///
+/// Its serde form (a training checkpoint) holds everything but the encoder-init source, which is
+/// not data: a deserialized agent draws nothing until [`set_encoder_source`](Self::set_encoder_source)
+/// gives it back (its stream advanced by [`encoder_values_drawn`](Self::encoder_values_drawn)), and
+/// should be checked with [`check_restored`](Self::check_restored).
+#[derive(serde::Serialize, serde::Deserialize)]
 pub struct BmuFloatAgent {
     options: BmuFloatOptions,
     discretizer: Discretizer,
     graph: TransitionGraph,
     ensembles: Vec<Ensemble>,
+    #[serde(skip, default = "no_encoder_source")]
     encoder_source: Box<dyn QInitSource>,
     episode: usize,
     /// The state of the observation last handed over, with its readout if still valid.
@@ -185,6 +192,12 @@ pub struct BmuFloatAgent {
     readouts_total: u64,
     readouts_in_episode: u64,
     readouts_per_episode: Vec<u64>,
+}
+
+/// What a deserialized agent draws from until its source is given back: nothing (a forgotten
+/// `set_encoder_source` fails with `EncoderInitExhausted` instead of silently drawing other values).
+fn no_encoder_source() -> Box<dyn QInitSource> {
+    Box::new(ListedQInit::default())
 }
 
 impl std::fmt::Debug for BmuFloatAgent {
@@ -256,6 +269,63 @@ impl BmuFloatAgent {
 
     pub fn options(&self) -> &BmuFloatOptions {
         &self.options
+    }
+
+    /// Replaces the encoder-init source (after deserializing: the same stream, advanced past
+    /// [`encoder_values_drawn`](Self::encoder_values_drawn) values).
+    pub fn set_encoder_source(&mut self, source: Box<dyn QInitSource>) {
+        self.encoder_source = source;
+    }
+
+    /// Values taken from the encoder-init source so far: d·b per spawned state, none under
+    /// [`QInit::Zero`].
+    pub fn encoder_values_drawn(&self) -> u64 {
+        match self.options.encoder_init {
+            QInit::Zero => 0,
+            QInit::Small | QInit::Sign => (self.ensembles.len() as u64)
+                .saturating_mul((self.options.n_actions * self.options.dimensions) as u64),
+        }
+    }
+
+    /// Checks that a deserialized agent is one this code could have built: one ensemble per graph
+    /// state, each a simulator of b neurons driven by d sources whose encoder weights are the ones
+    /// the agent holds, and per-action vectors of the right length.
+    pub fn check_restored(&self) -> Result<(), BmuFloatError> {
+        let (n, d) = (self.options.n_actions, self.options.dimensions);
+        let bad = |m: String| {
+            Err(BmuFloatError::BadOption {
+                name: "restored agent",
+                value: m,
+                expected: "a state this agent could reach",
+            })
+        };
+        if self.ensembles.len() != self.graph.n_neurons() {
+            return bad(format!("{} ensembles for {} states", self.ensembles.len(), self.graph.n_neurons()));
+        }
+        if self.activity.len() != n || self.first_spike.len() != n || self.spike_count.len() != n {
+            return bad(format!("per-action vectors are not {n} long"));
+        }
+        if self.all_sources != (0..d).collect::<Vec<_>>() {
+            return bad("the readout drives other sources than 0..d".into());
+        }
+        if let Some((_, id, readout)) = self.current {
+            if id.index() >= self.ensembles.len() || readout.is_some_and(|a| a >= n) {
+                return bad("its current state or readout does not exist".into());
+            }
+        }
+        for (k, e) in self.ensembles.iter().enumerate() {
+            let sizes_ok = e.weights.len() == d && e.weights.iter().all(|row| row.len() == n);
+            let population_ok = e.sim.n_populations() == 1
+                && e.population.0 == 0
+                && e.sim.spiked(e.population).len() == n
+                && e.sim.input_id(&format!("step_{}", self.graph.label(NeuronId(k as u32)))) == Some(e.drive);
+            let weights_ok = sizes_ok
+                && (0..d).all(|i| (0..n).all(|a| e.sim.weight(e.encoders, i, a) == Some(e.weights[i][a])));
+            if !(population_ok && weights_ok) {
+                return bad(format!("state {k}'s ensemble is not the one its encoders describe"));
+            }
+        }
+        Ok(())
     }
     pub fn graph(&self) -> &TransitionGraph {
         &self.graph

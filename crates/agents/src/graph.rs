@@ -280,7 +280,87 @@ impl TransitionGraph {
     pub fn snapshot(&self, after_episode: usize) -> GraphSnapshot {
         GraphSnapshot { after_episode, stats: self.stats(), degrees: self.degree_distribution() }
     }
+
+    /// Checks a graph read back from a checkpoint against itself, before anything indexes by it:
+    /// every per-neuron vector one entry per label, the label index naming each label's own
+    /// neuron, every successor an existing neuron (once per synapse), the degree counts and
+    /// statistics those edges give, and spawn episodes in order among the `episodes_run`.
+    pub fn check_restored(&self, episodes_run: usize) -> Result<(), String> {
+        let n = self.labels.len();
+        let per_neuron = [
+            self.spawn_episode.len(),
+            self.visits.len(),
+            self.in_degree.len(),
+            self.out_degree.len(),
+            self.undirected_degree.len(),
+            self.by_label.len(),
+        ];
+        if per_neuron.iter().any(|&len| len != n) {
+            return Err("its per-neuron vectors are not one entry per label".into());
+        }
+        if self.n_actions == 0 || n.checked_mul(self.n_actions) != Some(self.successors.len()) {
+            return Err("its synapses are not one per label and action".into());
+        }
+        for (i, label) in self.labels.iter().enumerate() {
+            if self.find(label).map(NeuronId::index) != Some(i) {
+                return Err("its label index does not name each label's own neuron".into());
+            }
+        }
+        if self.spawn_episode.windows(2).any(|w| w[0] > w[1])
+            || self.spawn_episode.last().is_some_and(|&e| e > episodes_run)
+        {
+            return Err("its spawn episodes are not among the episodes run, in order".into());
+        }
+        if self.visits.iter().any(|&v| v > MAX_RESTORED_VISITS) {
+            return Err("a neuron has more visits than any run makes".into());
+        }
+        // The statistics the edges give, counted from scratch.
+        let mut pairs = std::collections::BTreeSet::new();
+        let mut neighbours = std::collections::BTreeSet::new();
+        let mut synapse_edges = 0;
+        for (slot, posts) in self.successors.iter().enumerate() {
+            let pre = slot / self.n_actions;
+            let mut seen = std::collections::BTreeSet::new();
+            for &post in posts {
+                if post.index() >= n || !seen.insert(post) {
+                    return Err("a synapse names a missing neuron or one neuron twice".into());
+                }
+                synapse_edges += 1;
+                pairs.insert((pre, post.index()));
+                if pre != post.index() {
+                    neighbours.insert((pre.min(post.index()), pre.max(post.index())));
+                }
+            }
+        }
+        let (mut in_degree, mut out_degree, mut undirected) = (vec![0; n], vec![0; n], vec![0; n]);
+        for &(p, q) in &pairs {
+            in_degree[q] += 1;
+            out_degree[p] += 1;
+        }
+        for &(p, q) in &neighbours {
+            undirected[p] += 1;
+            undirected[q] += 1;
+        }
+        let max = |v: &[usize]| v.iter().copied().max().unwrap_or(0);
+        let total: Vec<usize> = in_degree.iter().zip(&out_degree).map(|(i, o)| i + o).collect();
+        let consistent = self.in_degree == in_degree
+            && self.out_degree == out_degree
+            && self.undirected_degree == undirected
+            && self.synapse_edges == synapse_edges
+            && self.neuron_edges == pairs.len()
+            && self.self_loops == pairs.iter().filter(|(p, q)| p == q).count()
+            && self.max_indeg == max(&in_degree)
+            && self.max_degree == max(&total)
+            && self.max_undirected_degree == max(&undirected);
+        if !consistent {
+            return Err("its degree counts and statistics are not those of its edges".into());
+        }
+        Ok(())
+    }
 }
+
+/// Visits past this are not reachable by any run (one per environment step) and could overflow.
+const MAX_RESTORED_VISITS: u64 = 1 << 53;
 
 #[cfg(test)]
 mod tests {
@@ -349,5 +429,30 @@ mod tests {
         assert_eq!(graph.find_or_spawn(&label(3), 2), (NeuronId(0), false));
         assert_eq!(graph.spawn_episodes(), &[0, 1]);
         assert_eq!(graph.stats().avg_fanin, 0.0);
+    }
+
+    #[test]
+    fn restored_graphs_are_checked_against_themselves() {
+        let mut graph = TransitionGraph::new(2);
+        for (i, episode) in [(3u16, 0usize), (4, 1), (5, 1)] {
+            graph.find_or_spawn(&label(i), episode);
+        }
+        graph.add_edge(NeuronId(0), 1, NeuronId(1));
+        graph.add_edge(NeuronId(1), 0, NeuronId(1));
+        graph.add_edge(NeuronId(2), 0, NeuronId(0));
+        assert_eq!(graph.check_restored(2), Ok(()));
+        assert!(graph.check_restored(0).is_err(), "spawned in an episode not run");
+        let edits: [fn(&mut TransitionGraph); 5] = [
+            |g| g.in_degree[0] += 1,
+            |g| g.successors[0].push(NeuronId(7)),
+            |g| g.successors[2].push(NeuronId(1)),
+            |g| g.labels.swap(0, 1),
+            |g| g.max_degree = 1 << 40,
+        ];
+        for (k, edit) in edits.iter().enumerate() {
+            let mut forged = graph.clone();
+            edit(&mut forged);
+            assert!(forged.check_restored(2).is_err(), "edit {k} is refused");
+        }
     }
 }

@@ -59,6 +59,9 @@ pub enum QTableError {
     TooLarge { rows: u64, n_actions: usize, limit: u64 },
     #[error("learn() got action {action}, but the agent has {n_actions} actions")]
     ActionOutOfRange { action: usize, n_actions: usize },
+    /// A deserialized agent (a training checkpoint) that this code could not have built.
+    #[error("restored agent: {0}")]
+    Restored(String),
 }
 
 pub const SEED_PURPOSE_Q_TABLE: u64 = 0x5154_4142_4c45; // "QTABLE"
@@ -116,6 +119,23 @@ impl QTableAgent {
 
     pub fn options(&self) -> &QTableOptions {
         &self.options
+    }
+    /// Checks that a deserialized agent (a training checkpoint) is one this code could have built:
+    /// its discretizer is its options', its table has a row per label, its graph its action count.
+    pub fn check_restored(&self) -> Result<(), QTableError> {
+        let bad = |m: String| Err(QTableError::Restored(m));
+        let n = self.options.n_actions;
+        if self.discretizer.config() != &self.options.discretizer || self.graph.n_actions() != n {
+            return bad("its discretizer or graph is not the one its options name".into());
+        }
+        let entries = self.discretizer.n_labels().checked_mul(n as u64);
+        if entries != Some(self.q.len() as u64) {
+            return bad(format!("{} Q values, not one per label and action", self.q.len()));
+        }
+        if !(0.0..=1.0).contains(&self.epsilon) {
+            return bad(format!("exploration probability {} is not in 0..=1", self.epsilon));
+        }
+        Ok(())
     }
     pub fn epsilon(&self) -> f64 {
         self.epsilon

@@ -144,6 +144,9 @@ pub enum SynapticQError {
     /// The runner broke the protocol (a bug, not the user's doing).
     #[error("learn() got action {action}, but the agent has {n_actions} actions")]
     ActionOutOfRange { action: usize, n_actions: usize },
+    /// A deserialized agent (a training checkpoint) that this code could not have built.
+    #[error("restored agent: {0}")]
+    Restored(String),
 }
 
 /// Seed purposes under the master seed (see [`gym::derive_seed`]).
@@ -233,6 +236,26 @@ impl SynapticQAgent {
 
     pub fn options(&self) -> &SynapticQOptions {
         &self.options
+    }
+    /// Checks that a deserialized agent (a training checkpoint) is one this code could have built:
+    /// its discretizer is its options', and Q, V and the current state fit its graph, so that no
+    /// later step indexes past them. The graph's own consistency is the reader's to check.
+    pub fn check_restored(&self) -> Result<(), SynapticQError> {
+        let bad = |m: String| Err(SynapticQError::Restored(m));
+        let (n, states) = (self.options.n_actions, self.graph.n_neurons());
+        if self.discretizer.config() != &self.options.discretizer || self.graph.n_actions() != n {
+            return bad("its discretizer or graph is not the one its options name".into());
+        }
+        if states.checked_mul(n) != Some(self.q.len()) || self.values.len() != states {
+            return bad(format!("{} Q and {} V values for {states} states", self.q.len(), self.values.len()));
+        }
+        if !(0.0..=1.0).contains(&self.epsilon) {
+            return bad(format!("exploration probability {} is not in 0..=1", self.epsilon));
+        }
+        if self.current.is_some_and(|(_, id)| id.index() >= states) {
+            return bad("it names a state it does not have".into());
+        }
+        Ok(())
     }
     /// Replaces the Q-init source (a restored agent's stream, positioned where the saved one was).
     pub fn set_q_init_source(&mut self, source: Box<dyn QInitSource>) {

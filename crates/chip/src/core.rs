@@ -4,7 +4,10 @@
 //! growth rebuilds them without touching u, v, refractory counters or in-flight input.
 
 use crate::error::{ChipError, OverflowKind};
-use crate::fixed::{decay, keep_u, keep_v, noise_value, wrap_q, wrap_u, VTH_EXP, WEIGHT_EXP_OFFSET};
+use crate::fixed::{
+    decay, keep_u, keep_v, noise_value, wrap_q, wrap_u, DECAY_BITS, Q_BITS, U_BITS, VTH_EXP,
+    WEIGHT_EXP_OFFSET,
+};
 use crate::ids::{AxonIdx, CompartmentIdx, CoreAddress};
 use crate::image::{CoreImage, CoreUsage};
 use crate::learning::runtime::{CoreLearning, FlatTables};
@@ -18,6 +21,17 @@ pub(crate) const AWAKE_LIST_MAX_FRACTION_INV: usize = 4;
 /// After a plain update the list is rebuilt only when at most 1/`AWAKE_LIST_REBUILD_FRACTION_INV`
 /// of the core is awake, so that a core near the threshold does not flip between the two every step.
 pub(crate) const AWAKE_LIST_REBUILD_FRACTION_INV: usize = 8;
+
+/// A step may accumulate in 32 bits (the narrow path) when the largest input it can deliver to any
+/// one compartment is below this: the sum is then exact, so the 21-bit wrap of q and its overflow
+/// count are the same as in 64 bits.
+const NARROW_ACCUMULATOR_LIMIT: u64 = 1 << 31;
+/// The narrow compartment kernel keeps u2 = u + bias exact in 32 bits while every |bias| is below
+/// this (|u| <= 2^23, so |u + bias| < 2^30).
+const NARROW_BIAS_LIMIT: i64 = 1 << 29;
+/// Largest |weight mantissa| a synapse can hold: the image check, host writes and every learning
+/// rule keep weights in `WEIGHT_MANT_MIN..=WEIGHT_MANT_MAX`.
+const WEIGHT_MANT_ABS_MAX: u64 = crate::image::WEIGHT_MANT_MIN.unsigned_abs() as u64;
 
 /// A spike arriving at an input axon of a core.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
@@ -73,9 +87,15 @@ pub(crate) struct CoreRuntime {
     pub usage: CoreUsage,
     pub global_index: u64,
     // Compartment parameters, decoded.
-    keep_u: Vec<i64>,
-    keep_v: Vec<i64>,
+    keep_u: Vec<i32>,
+    keep_v: Vec<i32>,
     bias: Vec<i64>,
+    /// `bias` in 32 bits, filled only when `narrow_bias_ok`.
+    bias_narrow: Vec<i32>,
+    /// Every |bias| is below `NARROW_BIAS_LIMIT`, so the narrow compartment kernel applies.
+    narrow_bias_ok: bool,
+    /// The parameters all compartments share, if they do (the narrow kernel keeps them in registers).
+    uniform: Option<UniformParams>,
     vth: Vec<i32>,
     refract: Vec<u8>,
     noise_enabled: Vec<bool>,
@@ -88,8 +108,17 @@ pub(crate) struct CoreRuntime {
     entry_row0: Vec<u32>,
     row_start: Vec<u32>,
     row_shift: Vec<u8>,
+    /// Per row: the most it can add to one compartment's q in one delivery (row length times the
+    /// largest weight magnitude, shifted), for the narrow-accumulator bound.
+    row_input_bound: Vec<u64>,
+    /// The largest `row_input_bound`: when the inbox times this fits, no per-row sum is needed.
+    max_row_input_bound: u64,
     syn_target: Vec<u16>,
     pub(crate) syn_weight: Vec<i16>,
+    /// `syn_weight` in 8 bits for delivery, when the core has no learning and every weight fits
+    /// (else empty): a 3-byte synapse instead of 4 is a quarter less memory traffic on big boards.
+    /// Kept equal to `syn_weight` by `refresh_compact_weights` and `set_weight_flat`.
+    syn_weight_compact: Vec<i8>,
     pub(crate) syn_delay: Vec<u8>,
     // Output axons, flattened and routed.
     pub out_start: Vec<u32>,
@@ -101,6 +130,17 @@ pub(crate) struct CoreRuntime {
     /// Dendritic accumulator ring: `ring_len` slots of `n` accumulators; step t reads slot t % ring_len.
     pub(crate) ring: Vec<i64>,
     pub(crate) ring_len: usize,
+    /// The 32-bit accumulators of the narrow path (no delays, bounded input): written and consumed
+    /// within one step, so all zero between steps and not part of the state. `n + TARGET_WINDOW`
+    /// long: see `TARGET_WINDOW`.
+    acc_narrow: Vec<i32>,
+    /// This step's narrow accumulators hold their sums shifted right by this (0, or the core's
+    /// common weight shift: see `uniform_row_shift`); the update shifts them back.
+    narrow_shift: u32,
+    /// The weight shift every row of the core shares, if they do. Then a narrow step without host
+    /// currents adds plain mantissas and shifts the sum once per compartment, which is exact
+    /// (no 32-bit overflow: the bound includes the shift) and saves a shift per synaptic event.
+    uniform_row_shift: Option<u8>,
     pub prng: CorePrng,
     noise_buf: Vec<i64>,
     spike_flags: Vec<u8>,
@@ -115,15 +155,12 @@ pub(crate) struct CoreRuntime {
     pub(crate) next_step_hint: u64,
     /// All of u, v and the refractory counters are 0 (and, with no bias or noise, stay 0 without input).
     pub(crate) at_rest: bool,
-    /// Per-compartment idle skip (idle skip on, no delays, no noise): when `awake_valid`, every
-    /// compartment outside `awake` has u = v = 0, no refractory count, no bias and no input, so its
-    /// update would leave it unchanged and silent. `awake_flag[i]` says whether i is in the list.
+    /// Per-compartment idle skip (idle skip on, no delays, no noise): when `awake_list.valid`, every
+    /// compartment outside the list has u = v = 0, no refractory count, no bias and no input, so its
+    /// update would leave it unchanged and silent.
     /// Derived state: anything that changes the tables or the dynamic state from outside the step
-    /// clears `awake_valid`, and the next plain update rebuilds the list.
-    awake: Vec<u32>,
-    awake_flag: Vec<u8>,
-    awake_sorted: bool,
-    awake_valid: bool,
+    /// clears `awake_list.valid`, and the next plain update rebuilds the list.
+    awake_list: AwakeList,
     /// Compartments with a non-zero bias (never asleep).
     n_biased: usize,
     /// Compartments the last update visited (all of them, or the awake list): work, not a result.
@@ -153,6 +190,9 @@ impl CoreRuntime {
             keep_u: Vec::new(),
             keep_v: Vec::new(),
             bias: Vec::new(),
+            bias_narrow: Vec::new(),
+            narrow_bias_ok: false,
+            uniform: None,
             vth: Vec::new(),
             refract: Vec::new(),
             noise_enabled: Vec::new(),
@@ -164,8 +204,11 @@ impl CoreRuntime {
             entry_row0: Vec::new(),
             row_start: Vec::new(),
             row_shift: Vec::new(),
+            row_input_bound: Vec::new(),
+            max_row_input_bound: 0,
             syn_target: Vec::new(),
             syn_weight: Vec::new(),
+            syn_weight_compact: Vec::new(),
             syn_delay: Vec::new(),
             out_start: Vec::new(),
             out_targets: Vec::new(),
@@ -174,6 +217,9 @@ impl CoreRuntime {
             refractory: Vec::new(),
             ring: Vec::new(),
             ring_len: 1,
+            acc_narrow: Vec::new(),
+            narrow_shift: 0,
+            uniform_row_shift: None,
             prng: CorePrng::for_core(master_seed, global_index),
             noise_buf: Vec::new(),
             spike_flags: Vec::new(),
@@ -185,10 +231,7 @@ impl CoreRuntime {
             counters: StepCounters::default(),
             first_overflow: None,
             at_rest: true,
-            awake: Vec::new(),
-            awake_flag: Vec::new(),
-            awake_sorted: true,
-            awake_valid: false,
+            awake_list: AwakeList::default(),
             n_biased: 0,
             compartments_visited: 0,
             next_step_hint: 1,
@@ -218,20 +261,37 @@ impl CoreRuntime {
     pub fn derive_tables(&mut self) -> Result<(), ChipError> {
         let cx = &self.image.compartments;
         let n = cx.len();
-        self.keep_u = cx.decay_u.iter().map(|&d| keep_u(d)).collect();
-        self.keep_v = cx.decay_v.iter().map(|&d| keep_v(d)).collect();
-        self.bias = cx.bias_mant.iter().zip(&cx.bias_exp).map(|(&m, &e)| (m as i64) << e).collect();
+        self.keep_u = cx.decay_u.iter().map(|&d| keep_u(d) as i32).collect();
+        self.keep_v = cx.decay_v.iter().map(|&d| keep_v(d) as i32).collect();
+        self.bias =
+            cx.bias_mant.iter().zip(&cx.bias_exp).map(|(&m, &e)| (m as i64).wrapping_shl(e as u32)).collect();
+        self.narrow_bias_ok = self.bias.iter().all(|b| b.unsigned_abs() < NARROW_BIAS_LIMIT as u64);
+        self.bias_narrow =
+            if self.narrow_bias_ok { self.bias.iter().map(|&b| b as i32).collect() } else { Vec::new() };
         self.vth = cx.vth_mant.iter().map(|&m| ((m as i64) << VTH_EXP) as i32).collect();
         self.refract = cx.refract_delay.clone();
         self.noise_enabled = cx.noise_enabled.clone();
+        self.uniform =
+            match (self.keep_u.first(), self.keep_v.first(), self.vth.first(), self.refract.first()) {
+                (Some(&keep_u), Some(&keep_v), Some(&vth), Some(&refract))
+                    if self.keep_u.iter().all(|&x| x == keep_u)
+                        && self.keep_v.iter().all(|&x| x == keep_v)
+                        && self.vth.iter().all(|&x| x == vth)
+                        && self.refract.iter().all(|&x| x == refract) =>
+                {
+                    Some(UniformParams { keep_u, keep_v, vth, refract })
+                }
+                _ => None,
+            };
         self.any_noise = self.noise_enabled.iter().any(|&e| e);
         self.n_biased = self.bias.iter().filter(|&&b| b != 0).count();
         self.has_bias = self.n_biased > 0;
-        self.awake_valid = false;
+        self.awake_list.valid = false;
 
         self.entry_row0.clear();
         self.row_start.clear();
         self.row_shift.clear();
+        self.row_input_bound.clear();
         self.syn_target.clear();
         self.syn_weight.clear();
         self.syn_delay.clear();
@@ -247,6 +307,7 @@ impl CoreRuntime {
             for row in &entry.rows {
                 self.row_start.push(self.syn_target.len() as u32);
                 self.row_shift.push(shift);
+                self.row_input_bound.push((row.len() as u64 * WEIGHT_MANT_ABS_MAX) << shift);
                 self.syn_target.extend_from_slice(&row.targets);
                 self.syn_weight.extend_from_slice(&row.weight_mant);
                 if any_delay {
@@ -259,6 +320,11 @@ impl CoreRuntime {
             }
         }
         self.row_start.push(self.syn_target.len() as u32);
+        self.max_row_input_bound = self.row_input_bound.iter().copied().max().unwrap_or(0);
+        self.uniform_row_shift = match self.row_shift.first() {
+            Some(&shift) if self.row_shift.iter().all(|&s| s == shift) => Some(shift),
+            _ => None,
+        };
         self.axon_row0 = self.image.input_axons.iter().map(|a| self.entry_row0[a.entry.index()]).collect();
         self.axon_n_atoms = self
             .image
@@ -285,7 +351,17 @@ impl CoreRuntime {
             max_delay = max_delay.max(self.learning_delay_limit as usize);
         }
         self.resize_state(n, max_delay + 1);
+        self.refresh_compact_weights();
         Ok(())
+    }
+
+    /// Rebuilds the 8-bit delivery copy of the weights (after the tables or the weights changed
+    /// other than through `set_weight_flat`).
+    pub(crate) fn refresh_compact_weights(&mut self) {
+        self.syn_weight_compact.clear();
+        if self.learning.is_none() && self.syn_weight.iter().all(|&w| i8::try_from(w).is_ok()) {
+            self.syn_weight_compact.extend(self.syn_weight.iter().map(|&w| w as i8));
+        }
     }
 
     /// Writes the learned weights (and Loihi-1 delays) of plastic synapses back into the image,
@@ -347,8 +423,12 @@ impl CoreRuntime {
         self.refractory.resize(n, 0);
         self.noise_buf.resize(n, 0);
         self.spike_flags.resize(n, 0);
-        self.awake_flag.resize(n, 0);
-        self.awake_valid = false;
+        self.awake_list.flag.resize(n, 0);
+        if self.acc_narrow.len() != n + TARGET_WINDOW {
+            // Zeroed allocation: the padding's pages are never touched, so never backed by memory.
+            self.acc_narrow = vec![0; n + TARGET_WINDOW];
+        }
+        self.awake_list.valid = false;
     }
 
     pub fn axon_count(&self) -> usize {
@@ -373,6 +453,12 @@ impl CoreRuntime {
 
     pub fn set_weight_flat(&mut self, flat: usize, weight_mant: i16) {
         self.syn_weight[flat] = weight_mant;
+        if !self.syn_weight_compact.is_empty() {
+            match i8::try_from(weight_mant) {
+                Ok(w) => self.syn_weight_compact[flat] = w,
+                Err(_) => self.syn_weight_compact.clear(),
+            }
+        }
     }
 
     /// Clears the dynamic state: u, v, refractory counters, accumulators and in-flight spikes.
@@ -381,13 +467,15 @@ impl CoreRuntime {
         self.v.fill(0);
         self.refractory.fill(0);
         self.ring.fill(0);
+        let n = self.u.len();
+        self.acc_narrow[..n].fill(0);
         self.inbox_now.clear();
         self.inbox_next.clear();
         self.currents_now.clear();
         self.currents_next.clear();
         self.spiked.clear();
         self.at_rest = true;
-        self.awake_valid = false;
+        self.awake_list.valid = false;
     }
 
     /// Feeds an FNV-1a hash with the dynamic state.
@@ -449,14 +537,16 @@ impl CoreRuntime {
             return;
         }
         let slot = (step % self.ring_len as u64) as usize;
+        let narrow = self.narrow_input_fits();
         // The awake list needs every input to land in the slot read now (no delays) and no noise
         // (a noise draw wakes every compartment, and the draws must be taken in compartment order).
         let list_possible = skip_idle && self.ring_len == 1 && !self.any_noise;
-        let use_list = list_possible && self.awake_valid;
-        if use_list {
-            self.integrate::<true>(step, slot);
-        } else {
-            self.integrate::<false>(step, slot);
+        let use_list = list_possible && self.awake_list.valid;
+        match (narrow, use_list) {
+            (true, true) => self.integrate_narrow::<true>(),
+            (true, false) => self.integrate_narrow::<false>(),
+            (false, true) => self.integrate::<true>(step, slot),
+            (false, false) => self.integrate::<false>(step, slot),
         }
 
         // Learning, part 1: the pre spikes of the rows that were delivered this step.
@@ -494,14 +584,24 @@ impl CoreRuntime {
             }
         }
         let at_membrane = self.image.noise.at_membrane;
-        if use_list && self.awake.len() * AWAKE_LIST_MAX_FRACTION_INV <= n {
+        if use_list && self.awake_list.list.len() * AWAKE_LIST_MAX_FRACTION_INV <= n {
             if strict {
-                self.update_awake::<true>();
+                self.update_awake::<true>(narrow);
             } else {
-                self.update_awake::<false>();
+                self.update_awake::<false>(narrow);
             }
         } else {
+            let kernel = narrow && !noise && !strict && self.narrow_bias_ok;
+            if narrow && !kernel {
+                // The general loop reads the 64-bit accumulators (slot 0: no delays).
+                let shift = self.narrow_shift;
+                for (q, a) in self.ring[..n].iter_mut().zip(&mut self.acc_narrow[..n]) {
+                    *q += (*a as i64) << shift;
+                    *a = 0;
+                }
+            }
             let awake_after = match (noise, at_membrane, strict) {
+                _ if kernel => self.update_narrow(),
                 (false, _, false) => self.update::<0, false>(slot),
                 (false, _, true) => self.update::<0, true>(slot),
                 (true, false, false) => self.update::<1, false>(slot),
@@ -509,12 +609,8 @@ impl CoreRuntime {
                 (true, true, false) => self.update::<2, false>(slot),
                 (true, true, true) => self.update::<2, true>(slot),
             };
-            for (i, &f) in self.spike_flags.iter().enumerate() {
-                if f != 0 {
-                    self.spiked.push(CompartmentIdx(i as u32));
-                }
-            }
-            self.awake_valid = false;
+            collect_spikes(&self.spike_flags, &mut self.spiked);
+            self.awake_list.valid = false;
             if list_possible && (awake_after + self.n_biased) * AWAKE_LIST_REBUILD_FRACTION_INV <= n {
                 self.rebuild_awake();
             }
@@ -551,12 +647,7 @@ impl CoreRuntime {
             learning.reward_now = rewards;
             learning.reward_now.clear();
         }
-        match learning.end_step(
-            &mut self.syn_weight,
-            &mut self.syn_delay,
-            self.learning_delay_limit,
-            &mut next_u64,
-        ) {
+        match learning.end_step(&mut self.syn_weight, &mut self.syn_delay, self.learning_delay_limit, prng) {
             Ok(n) => self.counters.learning_updates = n,
             Err(e) => {
                 error.get_or_insert(e.to_string());
@@ -567,6 +658,21 @@ impl CoreRuntime {
         }
     }
 
+    /// Where the row an input spike delivers lies in the flat tables; `None` for an unused axon.
+    #[inline(always)]
+    fn row_span(&self, spike: InputSpike) -> Option<RowSpan> {
+        let a = spike.axon.index();
+        let base = usize::try_from(self.axon_base[a]).ok()?;
+        let row = self.axon_row0[a] as usize + spike.atom as usize;
+        Some(RowSpan {
+            row,
+            base,
+            start: self.row_start[row] as usize,
+            end: self.row_start[row + 1] as usize,
+            shift: self.row_shift[row] as u32,
+        })
+    }
+
     /// Adds this step's input to the accumulators. `MARK`: also put every compartment that receives
     /// input on the awake list (only used without delays).
     fn integrate<const MARK: bool>(&mut self, step: u64, slot: usize) {
@@ -574,33 +680,15 @@ impl CoreRuntime {
         let mut events = 0u64;
         let delays = !self.syn_delay.is_empty();
         let ring_len = self.ring_len as u64;
-        for &InputSpike { axon, atom } in &self.inbox_now {
-            let a = axon.index();
-            let base = self.axon_base[a];
-            if base < 0 {
+        for k in 0..self.inbox_now.len() {
+            let Some(RowSpan { base, start, end, shift, .. }) = self.row_span(self.inbox_now[k]) else {
                 continue;
-            }
-            let row = self.axon_row0[a] as usize + atom as usize;
-            let start = self.row_start[row] as usize;
-            let end = self.row_start[row + 1] as usize;
-            let shift = self.row_shift[row] as u32;
+            };
             events += (end - start) as u64;
             let targets = &self.syn_target[start..end];
             let weights = &self.syn_weight[start..end];
-            if MARK {
-                let base = base as usize;
+            if !delays {
                 let acc = &mut self.ring[slot * n + base..slot * n + n];
-                for (&t, &w) in targets.iter().zip(weights) {
-                    acc[t as usize] += (w as i64) << shift;
-                    let cx = base + t as usize;
-                    if self.awake_flag[cx] == 0 {
-                        self.awake_flag[cx] = 1;
-                        self.awake.push(cx as u32);
-                        self.awake_sorted = false;
-                    }
-                }
-            } else if !delays {
-                let acc = &mut self.ring[slot * n + base as usize..slot * n + n];
                 for (&t, &w) in targets.iter().zip(weights) {
                     acc[t as usize] += (w as i64) << shift;
                 }
@@ -608,20 +696,136 @@ impl CoreRuntime {
                 let ds = &self.syn_delay[start..end];
                 for ((&t, &w), &d) in targets.iter().zip(weights).zip(ds) {
                     let s = ((step + d as u64) % ring_len) as usize;
-                    self.ring[s * n + base as usize + t as usize] += (w as i64) << shift;
+                    self.ring[s * n + base + t as usize] += (w as i64) << shift;
                 }
+            }
+            if MARK {
+                self.awake_list.mark_row(base, targets);
             }
         }
         for &(cx, current) in &self.currents_now {
             self.ring[slot * n + cx as usize] += current as i64;
-            if MARK && self.awake_flag[cx as usize] == 0 {
-                self.awake_flag[cx as usize] = 1;
-                self.awake.push(cx);
-                self.awake_sorted = false;
+            if MARK {
+                self.awake_list.mark(cx as usize);
             }
         }
         self.counters.synaptic_events = events;
         self.counters.axon_spikes = self.inbox_now.len() as u64;
+    }
+
+    /// Whether this step's input can accumulate in 32 bits: no delays (everything lands in the
+    /// slot read now) and a bound on any one compartment's input below `NARROW_ACCUMULATOR_LIMIT`.
+    /// The bound adds every delivered row's worst case, so it holds for whatever the weights are.
+    fn narrow_input_fits(&self) -> bool {
+        if self.ring_len != 1 {
+            return false;
+        }
+        let currents =
+            self.currents_now.iter().fold(0u64, |sum, &(_, c)| sum.saturating_add(c.unsigned_abs() as u64));
+        let quick = (self.inbox_now.len() as u64).saturating_mul(self.max_row_input_bound);
+        if quick.saturating_add(currents) < NARROW_ACCUMULATOR_LIMIT {
+            return true;
+        }
+        let mut bound = currents;
+        for &spike in &self.inbox_now {
+            if let Some(span) = self.row_span(spike) {
+                bound += self.row_input_bound[span.row];
+                if bound >= NARROW_ACCUMULATOR_LIMIT {
+                    return false;
+                }
+            }
+        }
+        bound < NARROW_ACCUMULATOR_LIMIT
+    }
+
+    /// `integrate` for a narrow step: the same sums, in the 32-bit accumulators.
+    fn integrate_narrow<const MARK: bool>(&mut self) {
+        let mut events = 0u64;
+        let common_shift = self.uniform_row_shift.filter(|_| self.currents_now.is_empty());
+        self.narrow_shift = common_shift.unwrap_or(0) as u32;
+        let compact = !self.syn_weight_compact.is_empty();
+        for k in 0..self.inbox_now.len() {
+            // The rows of spiking axons are scattered through the synapse table, where the
+            // hardware prefetchers cannot follow: ask for a later row while this one is added.
+            if let Some(ahead) = self.inbox_now.get(k + PREFETCH_ROWS_AHEAD).and_then(|&s| self.row_span(s)) {
+                prefetch(&self.syn_target[ahead.start..ahead.end]);
+                if compact {
+                    prefetch(&self.syn_weight_compact[ahead.start..ahead.end]);
+                } else {
+                    prefetch(&self.syn_weight[ahead.start..ahead.end]);
+                }
+            }
+            let Some(RowSpan { base, start, end, shift, .. }) = self.row_span(self.inbox_now[k]) else {
+                continue;
+            };
+            events += (end - start) as u64;
+            let targets = &self.syn_target[start..end];
+            // `base` <= n, so the window always exists.
+            if let Some(acc) = self.acc_narrow[base..].first_chunk_mut::<TARGET_WINDOW>() {
+                let shifted = common_shift.is_none();
+                if compact {
+                    deliver_row_narrow(acc, targets, &self.syn_weight_compact[start..end], shifted, shift);
+                } else {
+                    deliver_row_narrow(acc, targets, &self.syn_weight[start..end], shifted, shift);
+                }
+            }
+            if MARK {
+                self.awake_list.mark_row(base, targets);
+            }
+        }
+        for &(cx, current) in &self.currents_now {
+            let q = &mut self.acc_narrow[cx as usize];
+            *q = q.wrapping_add(current);
+            if MARK {
+                self.awake_list.mark(cx as usize);
+            }
+        }
+        self.counters.synaptic_events = events;
+        self.counters.axon_spikes = self.inbox_now.len() as u64;
+    }
+
+    /// The compartment update for a narrow step without noise, strict mode or a bias beyond
+    /// `NARROW_BIAS_LIMIT`: `lif_update` in 32-bit lanes, so that the loop vectorises. Every
+    /// intermediate is exact in 32 bits under those conditions (see `decay_narrow`), so it gives
+    /// the same state, spikes and overflow counts. Returns what `update` returns.
+    fn update_narrow(&mut self) -> usize {
+        let n = self.u.len();
+        let state = NarrowState {
+            acc: &mut self.acc_narrow[..n],
+            u: &mut self.u[..n],
+            v: &mut self.v[..n],
+            refractory: &mut self.refractory[..n],
+            flags: &mut self.spike_flags[..n],
+        };
+        let params = NarrowParams {
+            q_shift: self.narrow_shift,
+            keep_u: &self.keep_u[..n],
+            keep_v: &self.keep_v[..n],
+            bias: &self.bias_narrow[..n],
+            vth: &self.vth[..n],
+            refract: &self.refract[..n],
+            vmin: self.image.vmin,
+            vmax: self.image.vmax,
+        };
+        let out = match (self.uniform, self.has_bias) {
+            (Some(uniform), false) => narrow_kernel::<true, false>(state, &params, uniform),
+            (Some(uniform), true) => narrow_kernel::<true, true>(state, &params, uniform),
+            (None, has_bias) => {
+                let any = UniformParams { keep_u: 0, keep_v: 0, vth: 0, refract: 0 };
+                if has_bias {
+                    narrow_kernel::<false, true>(state, &params, any)
+                } else {
+                    narrow_kernel::<false, false>(state, &params, any)
+                }
+            }
+        };
+        self.counters.overflow_q = out.overflow_q;
+        self.counters.overflow_u = out.overflow_u;
+        self.counters.overflow_u2 = out.overflow_u2;
+        self.first_overflow = None;
+        self.at_rest = out.awake == 0;
+        self.compartments_visited = n as u64;
+        out.awake
     }
 
     /// The compartment update of FORMAT.md step 5 over every compartment. `NOISE`: 0 none, 1 at
@@ -656,8 +860,8 @@ impl CoreRuntime {
             }
             q += noise_q;
             let params = CompartmentParams {
-                keep_u: keep_u[i],
-                keep_v: keep_v[i],
+                keep_u: keep_u[i] as i64,
+                keep_v: keep_v[i] as i64,
                 bias: bias[i],
                 vth: vth[i],
                 refract: refract[i],
@@ -679,22 +883,25 @@ impl CoreRuntime {
     /// The same update, visiting only the awake list (no noise, no delays: see `awake`). The list
     /// is sorted first, so spikes and the first overflow come out in compartment order exactly as
     /// the full loop gives them; compartments that fall asleep leave the list.
-    fn update_awake<const STRICT: bool>(&mut self) {
-        if !self.awake_sorted {
-            self.awake.sort_unstable();
-            self.awake_sorted = true;
+    fn update_awake<const STRICT: bool>(&mut self, narrow: bool) {
+        if !self.awake_list.sorted {
+            self.awake_list.list.sort_unstable();
+            self.awake_list.sorted = true;
         }
         let (vmin, vmax) = (self.image.vmin, self.image.vmax);
         let mut overflows = OverflowTally::default();
         let mut busy = 0i32;
         let mut kept = 0usize;
-        for k in 0..self.awake.len() {
-            let i = self.awake[k] as usize;
-            let q = self.ring[i];
-            self.ring[i] = 0;
+        for k in 0..self.awake_list.list.len() {
+            let i = self.awake_list.list[k] as usize;
+            let q = if narrow {
+                (std::mem::take(&mut self.acc_narrow[i]) as i64) << self.narrow_shift
+            } else {
+                std::mem::take(&mut self.ring[i])
+            };
             let params = CompartmentParams {
-                keep_u: self.keep_u[i],
-                keep_v: self.keep_v[i],
+                keep_u: self.keep_u[i] as i64,
+                keep_v: self.keep_v[i] as i64,
                 bias: self.bias[i],
                 vth: self.vth[i],
                 refract: self.refract[i],
@@ -709,30 +916,30 @@ impl CoreRuntime {
             }
             busy |= out.state_or;
             if out.state_or != 0 || params.bias != 0 {
-                self.awake[kept] = i as u32;
+                self.awake_list.list[kept] = i as u32;
                 kept += 1;
             } else {
-                self.awake_flag[i] = 0;
+                self.awake_list.flag[i] = 0;
             }
         }
-        self.compartments_visited = self.awake.len() as u64;
-        self.awake.truncate(kept);
+        self.compartments_visited = self.awake_list.list.len() as u64;
+        self.awake_list.list.truncate(kept);
         overflows.store(&mut self.counters, &mut self.first_overflow);
         self.at_rest = busy == 0;
     }
 
     /// Rebuilds the awake list from the state after a full update.
     fn rebuild_awake(&mut self) {
-        self.awake.clear();
+        self.awake_list.list.clear();
         for i in 0..self.u.len() {
             let awake = (self.u[i] | self.v[i] | self.refractory[i] as i32) != 0 || self.bias[i] != 0;
-            self.awake_flag[i] = awake as u8;
+            self.awake_list.flag[i] = awake as u8;
             if awake {
-                self.awake.push(i as u32);
+                self.awake_list.list.push(i as u32);
             }
         }
-        self.awake_sorted = true;
-        self.awake_valid = true;
+        self.awake_list.sorted = true;
+        self.awake_list.valid = true;
     }
 
     /// The first overflow of the last step as an error (strict mode).
@@ -744,6 +951,48 @@ impl CoreRuntime {
             kind,
         })
     }
+}
+
+/// The per-compartment idle skip's list of awake compartments (see `CoreRuntime::awake_list`).
+#[derive(Debug, Default)]
+struct AwakeList {
+    /// The compartments, in the order they woke up unless `sorted`.
+    list: Vec<u32>,
+    /// `flag[i]` says whether compartment i is in `list`.
+    flag: Vec<u8>,
+    sorted: bool,
+    /// Whether the list describes the current state (derived state: see `CoreRuntime`).
+    valid: bool,
+}
+
+impl AwakeList {
+    /// Puts compartment `cx` on the list if it is not there yet.
+    #[inline(always)]
+    fn mark(&mut self, cx: usize) {
+        if self.flag[cx] == 0 {
+            self.flag[cx] = 1;
+            self.list.push(cx as u32);
+            self.sorted = false;
+        }
+    }
+
+    /// Marks every target of one delivered row.
+    fn mark_row(&mut self, base: usize, targets: &[u16]) {
+        for &t in targets {
+            self.mark(base + t as usize);
+        }
+    }
+}
+
+/// Where one delivered row lies in a core's flat tables.
+#[derive(Debug, Clone, Copy)]
+struct RowSpan {
+    row: usize,
+    /// The axon's compartment base (targets are relative to it).
+    base: usize,
+    start: usize,
+    end: usize,
+    shift: u32,
 }
 
 /// One compartment's decoded parameters for [`lif_update`].
@@ -787,9 +1036,9 @@ fn lif_update<const STRICT: bool>(
     let uw = wrap_u(u_raw);
     let u2_raw = uw + p.bias + noise_u2;
     let u2 = wrap_u(u2_raw);
-    let overflow = ((qw != q) as u8) * OVERFLOW_BIT_Q
-        | ((uw != u_raw) as u8) * OVERFLOW_BIT_U
-        | ((u2 != u2_raw) as u8) * OVERFLOW_BIT_U2;
+    let overflow = (((qw != q) as u8) * OVERFLOW_BIT_Q)
+        | (((uw != u_raw) as u8) * OVERFLOW_BIT_U)
+        | (((u2 != u2_raw) as u8) * OVERFLOW_BIT_U2);
     // v is 32-bit signed arithmetic without a 23-bit wrap (nengo-loihi's int32), then clamped.
     let mut vi = (decay(*v as i64, p.keep_v) as i32).wrapping_add(u2 as i32);
     vi = vi.clamp(p.vmin, p.vmax);
@@ -841,4 +1090,211 @@ impl OverflowTally {
         counters.overflow_u2 = self.u2;
         *first_overflow = self.first;
     }
+}
+
+/// The dynamic state the narrow kernel updates (all of length n).
+struct NarrowState<'a> {
+    acc: &'a mut [i32],
+    u: &'a mut [i32],
+    v: &'a mut [i32],
+    refractory: &'a mut [u8],
+    flags: &'a mut [u8],
+}
+
+/// The decoded compartment parameters the narrow kernel reads.
+struct NarrowParams<'a> {
+    /// The accumulators hold q >> this.
+    q_shift: u32,
+    keep_u: &'a [i32],
+    keep_v: &'a [i32],
+    bias: &'a [i32],
+    vth: &'a [i32],
+    refract: &'a [u8],
+    vmin: i32,
+    vmax: i32,
+}
+
+/// The parameters every compartment of a core shares, when they do (the usual case: Loihi cores
+/// hold a handful of compartment profiles, and a block is usually one). Bias may still vary.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct UniformParams {
+    keep_u: i32,
+    keep_v: i32,
+    vth: i32,
+    refract: u8,
+}
+
+struct NarrowOutcome {
+    overflow_q: u64,
+    overflow_u: u64,
+    overflow_u2: u64,
+    awake: usize,
+}
+
+/// `lif_update` for every compartment in 32-bit arithmetic. `UNIFORM`: the parameters come from
+/// `uniform` rather than the per-compartment slices; `BIAS`: add the bias (else it is all 0).
+/// Under the narrow conditions (|q| < 2^31, |bias| < 2^29) every intermediate is exact, so the
+/// state, spikes and overflow counts are those of `lif_update`. It is kept lean in live values
+/// (no separate at-rest flag) so that the loop stays in registers and vectorises.
+#[inline(never)]
+fn narrow_kernel<const UNIFORM: bool, const BIAS: bool>(
+    state: NarrowState<'_>,
+    params: &NarrowParams<'_>,
+    uniform: UniformParams,
+) -> NarrowOutcome {
+    let NarrowState { acc, u, v, refractory, flags } = state;
+    let n = acc.len();
+    let (u, v, refractory, flags) = (&mut u[..n], &mut v[..n], &mut refractory[..n], &mut flags[..n]);
+    let (keep_u, keep_v, bias, vth, refract) = if UNIFORM {
+        (&[][..], &[][..], if BIAS { &params.bias[..n] } else { &[][..] }, &[][..], &[][..])
+    } else {
+        (
+            &params.keep_u[..n],
+            &params.keep_v[..n],
+            if BIAS { &params.bias[..n] } else { &[][..] },
+            &params.vth[..n],
+            &params.refract[..n],
+        )
+    };
+    let (vmin, vmax, q_shift) = (params.vmin, params.vmax, params.q_shift);
+    // 32-bit counters (a core has at most 2^16 compartments) keep four lanes per vector.
+    let (mut overflow_q, mut overflow_u, mut overflow_u2) = (0u32, 0u32, 0u32);
+    let mut awake = 0u32;
+    for i in 0..n {
+        let (ku, kv, th, rd) = if UNIFORM {
+            (uniform.keep_u, uniform.keep_v, uniform.vth, uniform.refract)
+        } else {
+            (keep_u[i], keep_v[i], vth[i], refract[i])
+        };
+        let q = acc[i] << q_shift;
+        acc[i] = 0;
+        let qw = wrap_narrow(q, Q_BITS);
+        let u_raw = decay_narrow(u[i], ku).wrapping_add(qw);
+        let uw = wrap_narrow(u_raw, U_BITS);
+        let (u2_raw, u2) = if BIAS {
+            let raw = uw.wrapping_add(bias[i]);
+            (raw, wrap_narrow(raw, U_BITS))
+        } else {
+            (uw, uw)
+        };
+        overflow_q += (qw != q) as u32;
+        overflow_u += (uw != u_raw) as u32;
+        overflow_u2 += (u2 != u2_raw) as u32;
+        let r = refractory[i];
+        // max/min rather than clamp: clamp asserts vmin <= vmax on every call.
+        let vi = decay_narrow(v[i], kv).wrapping_add(u2).max(vmin).min(vmax);
+        let vi = if r > 0 { 0 } else { vi };
+        let spike = vi > th;
+        let vi = if spike { 0 } else { vi };
+        let r_new = if spike { rd } else { r }.saturating_sub(1);
+        refractory[i] = r_new;
+        u[i] = uw;
+        v[i] = vi;
+        flags[i] = spike as u8;
+        awake += ((uw | vi | r_new as i32) != 0) as u32;
+    }
+    NarrowOutcome {
+        overflow_q: overflow_q as u64,
+        overflow_u: overflow_u as u64,
+        overflow_u2: overflow_u2 as u64,
+        awake: awake as usize,
+    }
+}
+
+/// How many input spikes ahead `integrate_narrow` prefetches synapse rows.
+const PREFETCH_ROWS_AHEAD: usize = 4;
+/// The prefetch granularity.
+const CACHE_LINE_BYTES: usize = 64;
+
+/// A hint to bring `data` into the cache; it changes no result.
+#[inline(always)]
+#[allow(unsafe_code)]
+fn prefetch<T>(data: &[T]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        let first = data.as_ptr() as *const i8;
+        for offset in (0..std::mem::size_of_val(data)).step_by(CACHE_LINE_BYTES) {
+            // SAFETY: `first + offset` lies inside `data`, and a prefetch never faults and never
+            // changes memory or program state; it is the one unsafe call of the crate.
+            unsafe { _mm_prefetch::<_MM_HINT_T0>(first.add(offset)) };
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = data;
+}
+
+/// Synapse targets are u16 offsets from the axon's compartment base, so a window of 2^16
+/// accumulators from the base holds every target: indexing a fixed-size window by a u16 needs no
+/// bounds check. The accumulators are padded to `n + TARGET_WINDOW`; targets are checked against
+/// the core size when the image is, so the padding is never written.
+const TARGET_WINDOW: usize = 1 << 16;
+
+/// Adds one row to a block's 32-bit accumulators. A separate function so that the loop keeps its
+/// pointers in registers (the caller's awake-list bookkeeping would spill them).
+/// `shifted`: add `w << shift`; otherwise plain mantissas (the core's common shift is applied
+/// once per compartment by the update). Two loops, so that neither tests the flag per event.
+#[inline(never)]
+fn deliver_row_narrow<W: Copy + Into<i32>>(
+    acc: &mut [i32; TARGET_WINDOW],
+    targets: &[u16],
+    weights: &[W],
+    shifted: bool,
+    shift: u32,
+) {
+    if shifted {
+        for (&t, &w) in targets.iter().zip(weights) {
+            acc[t as usize] = acc[t as usize].wrapping_add(w.into() << shift);
+        }
+    } else {
+        for (&t, &w) in targets.iter().zip(weights) {
+            acc[t as usize] = acc[t as usize].wrapping_add(w.into());
+        }
+    }
+}
+
+/// `wrap(x, bits)` in 32 bits (`bits` < 31).
+#[inline(always)]
+fn wrap_narrow(x: i32, bits: u32) -> i32 {
+    let shift = 31 - bits;
+    x.wrapping_shl(shift).wrapping_shr(shift)
+}
+
+/// `decay(x, keep)` in 32-bit lanes for every i32 `x` and `keep` in `0..=4096`: with
+/// |x| = hi * 4096 + lo, floor(|x| * keep / 4096) = hi * keep + floor(lo * keep / 4096), and each
+/// term (hi < 2^20, lo < 2^12) and the result (at most |x| <= 2^31) fit in u32.
+#[inline(always)]
+fn decay_narrow(x: i32, keep: i32) -> i32 {
+    let magnitude = x.unsigned_abs();
+    let keep = keep as u32;
+    let r = (magnitude >> DECAY_BITS) * keep + (((magnitude & DECAY_MASK) * keep) >> DECAY_BITS);
+    // Negate without a branch: sign is all ones for negative x.
+    let sign = x >> 31;
+    ((r as i32) ^ sign).wrapping_sub(sign)
+}
+
+const DECAY_MASK: u32 = (1 << DECAY_BITS) - 1;
+
+/// Appends the index of every set flag, in order, reading eight flags at a time (most are 0).
+fn collect_spikes(flags: &[u8], out: &mut Vec<CompartmentIdx>) {
+    // A local vector keeps its length and pointer in registers across the pushes.
+    let mut spiked = std::mem::take(out);
+    spiked.reserve(flags.len());
+    let mut chunks = flags.chunks_exact(8);
+    let mut base = 0u32;
+    for chunk in &mut chunks {
+        let mut word = u64::from_le_bytes(chunk.try_into().unwrap_or([0; 8]));
+        while word != 0 {
+            let bit = word.trailing_zeros();
+            spiked.push(CompartmentIdx(base + bit / 8));
+            word &= !(0xFFu64 << (bit / 8 * 8));
+        }
+        base += 8;
+    }
+    for (k, &f) in chunks.remainder().iter().enumerate() {
+        if f != 0 {
+            spiked.push(CompartmentIdx(base + k as u32));
+        }
+    }
+    *out = spiked;
 }

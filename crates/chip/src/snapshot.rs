@@ -529,7 +529,9 @@ fn rebuild(state: BoardState) -> Result<Board, SnapshotError> {
                         "engine",
                     )
                     .map_err(|e| inconsistent(format!("{here}: {e}")))?;
-                    table.engine = saved_p.engine;
+                    let mut engine = saved_p.engine;
+                    engine.adopt_plan(&mut table.engine);
+                    table.engine = engine;
                     table.weight = saved_p.weight;
                     table.delay = saved_p.delay;
                     table.tag = saved_p.tag;
@@ -547,6 +549,7 @@ fn rebuild(state: BoardState) -> Result<Board, SnapshotError> {
             }
         }
         rt.syn_weight = saved.syn_weight;
+        rt.refresh_compact_weights();
         rt.syn_delay = saved.syn_delay;
         rt.u = saved.u;
         rt.v = saved.v;

@@ -14,6 +14,24 @@ fn one_core(params: CompartmentParams, n: usize) -> CoreImage {
     core
 }
 
+/// Every core's u, v, refractory counters and spikes against the reference after a step; returns
+/// the step's spike count.
+fn assert_matches_reference(board: &Board, reference: &Reference, context: &str) -> usize {
+    let mut spikes = 0;
+    for c in 0..reference.u.len() {
+        let s = board.core_state(CoreSlot(c as u32)).unwrap();
+        let widen = |x: &[i32]| x.iter().map(|&x| x as i64).collect::<Vec<_>>();
+        assert_eq!(widen(s.u), reference.u[c], "{context} core {c} u");
+        assert_eq!(widen(s.v), reference.v[c], "{context} core {c} v");
+        let r: Vec<i64> = s.refractory.iter().map(|&x| x as i64).collect();
+        assert_eq!(r, reference.refr[c], "{context} core {c} refractory");
+        let sp: Vec<usize> = s.spiked.iter().map(|c| c.index()).collect();
+        assert_eq!(sp, reference.spiked[c], "{context} core {c} spikes");
+        spikes += sp.len();
+    }
+    spikes
+}
+
 /// A core whose axon 0 reaches compartment 0 with weight mant `w` (current `w << 6`) and `delay`.
 fn delay_board(w: i16, delay: u8) -> Board {
     let p = CompartmentParams { decay_u: 4095, decay_v: 4095, vth_mant: 1 << 16, ..Default::default() };
@@ -147,18 +165,7 @@ fn fast_step_matches_the_scalar_reference() {
             let inputs = random_inputs(seed, t, 8, 8, 32);
             board.step(&inputs).unwrap();
             reference.step(&inputs);
-            for c in 0..8 {
-                let s = board.core_state(CoreSlot(c as u32)).unwrap();
-                let u: Vec<i64> = s.u.iter().map(|&x| x as i64).collect();
-                let v: Vec<i64> = s.v.iter().map(|&x| x as i64).collect();
-                let r: Vec<i64> = s.refractory.iter().map(|&x| x as i64).collect();
-                assert_eq!(u, reference.u[c], "seed {seed} step {t} core {c} u");
-                assert_eq!(v, reference.v[c], "seed {seed} step {t} core {c} v");
-                assert_eq!(r, reference.refr[c], "seed {seed} step {t} core {c} refractory");
-                let sp: Vec<usize> = s.spiked.iter().map(|c| c.index()).collect();
-                assert_eq!(sp, reference.spiked[c]);
-                spikes += sp.len();
-            }
+            spikes += assert_matches_reference(&board, &reference, &format!("seed {seed} step {t}"));
         }
         assert!(spikes > 100, "the test network is active ({spikes} spikes)");
     }
@@ -212,12 +219,22 @@ fn idle_core_skipping_is_bit_exact() {
 }
 
 /// The per-compartment skip (the awake list) against the plain step and the scalar reference:
-/// one large quiet core (few biased compartments, input on a few steps) and a dense one.
+/// one large quiet core (few biased compartments, input on a few steps) and a dense one. With
+/// `common_shift`, every synapse group has the same weight exponent and host currents come only on
+/// some steps, so that narrow steps accumulate unshifted mantissas (see `uniform_row_shift`).
 #[test]
 fn idle_compartment_skipping_is_bit_exact_and_skips() {
-    for (seed, n_cx, quiet) in [(41u64, 512usize, true), (42, 512, true), (43, 64, false)] {
+    for (seed, n_cx, quiet, common_shift) in [
+        (41u64, 512usize, true, false),
+        (42, 512, true, false),
+        (43, 64, false, false),
+        (44, 512, true, true),
+    ] {
         let (spec, mut image) = random_board(seed, 2, n_cx, false);
         for core in &mut image.cores {
+            if common_shift {
+                core.synapse_groups.iter_mut().for_each(|g| g.weight_exp = 2);
+            }
             core.noise = CoreNoise::default();
             core.compartments.noise_enabled.iter_mut().for_each(|e| *e = false);
             if quiet {
@@ -241,7 +258,11 @@ fn idle_compartment_skipping_is_bit_exact_and_skips() {
         }
         let inputs = |t: u64| {
             if !quiet || t % 9 < 2 {
-                random_inputs(seed, t, 8, 2, n_cx)
+                let mut hi = random_inputs(seed, t, 8, 2, n_cx);
+                if common_shift && t.is_multiple_of(2) {
+                    hi.currents.clear();
+                }
+                hi
             } else {
                 HostInputs::default()
             }
@@ -290,15 +311,7 @@ fn idle_compartment_skipping_is_bit_exact_and_skips() {
             let hi = inputs(t);
             board.step(&hi).unwrap();
             reference.step(&hi);
-            for c in 0..2 {
-                let s = board.core_state(CoreSlot(c as u32)).unwrap();
-                let u: Vec<i64> = s.u.iter().map(|&x| x as i64).collect();
-                let v: Vec<i64> = s.v.iter().map(|&x| x as i64).collect();
-                assert_eq!(u, reference.u[c], "seed {seed} step {t} core {c} u");
-                assert_eq!(v, reference.v[c], "seed {seed} step {t} core {c} v");
-                let sp: Vec<usize> = s.spiked.iter().map(|c| c.index()).collect();
-                assert_eq!(sp, reference.spiked[c], "seed {seed} step {t} core {c} spikes");
-            }
+            assert_matches_reference(&board, &reference, &format!("seed {seed} step {t}"));
         }
     }
 }
@@ -498,4 +511,73 @@ fn w_network_generator_has_the_statistics() {
     assert_eq!(board.total_counters().synaptic_events, w.events_per_run);
     let rate = board.total_counters().spikes as f64 / (2048.0 * 100.0);
     assert!(rate > 0.01 && rate < 0.2, "compartments fire at a few percent ({rate})");
+}
+
+/// The 32-bit (narrow) accumulation and compartment kernels against the scalar reference, on
+/// cores built to reach every kernel: uniform parameters with and without bias, per-compartment
+/// parameters, and rows heavy enough that a step's input bound passes 2^31 (the 64-bit path) or
+/// stays just under it while q still overflows its 21 bits. Overflow counts are compared too.
+#[test]
+fn narrow_and_wide_accumulation_match_the_scalar_reference() {
+    for seed in [31u64, 32, 33] {
+        let (spec, mut image) = random_board(seed, 6, 32, false);
+        for (c, core) in image.cores.iter_mut().enumerate() {
+            let cx = &mut core.compartments;
+            if c % 3 != 1 {
+                // Noise takes the general loop: keep it to the cores random_board gives a noise setup.
+                cx.noise_enabled.fill(false);
+            }
+            if c % 2 == 0 {
+                let first = cx.get(0).unwrap();
+                cx.decay_u.fill(first.decay_u);
+                cx.decay_v.fill(first.decay_v);
+                cx.vth_mant.fill(first.vth_mant);
+                cx.refract_delay.fill(first.refract_delay);
+                if c % 4 == 0 {
+                    cx.bias_mant.fill(0);
+                }
+            }
+            if c % 3 == 0 {
+                // weight_exp 7: one synapse delivers 255 << 13. Entry 0 (2056 synapses into one
+                // compartment) passes the 2^31 bound alone: its sum, 2^32 - 2^16, wraps 32 bits to
+                // a value inside q's 21-bit range, so 32-bit accumulation would miss the q overflow.
+                // Entry 1 (600, spread, never compartment 3) stays under the bound and still wraps q.
+                for g in &mut core.synapse_groups {
+                    g.weight_exp = 7;
+                }
+                let row = &mut core.synapse_entries[0].rows[0];
+                row.targets = vec![3; 2056];
+                row.weight_mant = vec![255; 2056];
+                let row = &mut core.synapse_entries[1].rows[0];
+                row.targets = (0..600).map(|k| [k * 7 % 32, 4][(k * 7 % 32 == 3) as usize] as u16).collect();
+                row.weight_mant = (0..600).map(|k| if k % 3 == 0 { -256 } else { 255 }).collect();
+            }
+        }
+        let options =
+            BoardOptions { master_seed: seed, skip_idle_cores: seed % 2 == 1, ..Default::default() };
+        let mut board = Board::new(&spec, image.clone(), options).unwrap();
+        let mut reference = Reference::new(image, seed, spec.chip.cores_per_chip as u64);
+        let (mut spikes, mut q_overflows) = (0, 0);
+        for t in 1..=150u64 {
+            let mut inputs = random_inputs(seed, t, 8, 6, 32);
+            // The heavy rows (discrete axons 0 and 1 of core 0) on some steps.
+            for axon in [0u32, 1] {
+                if (t + axon as u64).is_multiple_of(4) {
+                    inputs.axon_spikes.push(AxonSpike { core: CoreSlot(0), axon: AxonIdx(axon), atom: 0 });
+                }
+            }
+            let counters = board.step(&inputs).unwrap();
+            reference.step(&inputs);
+            let [q, u, u2] = reference.overflows;
+            assert_eq!(
+                (counters.overflow_q, counters.overflow_u, counters.overflow_u2),
+                (q, u, u2),
+                "seed {seed} step {t} overflow counts"
+            );
+            q_overflows += q;
+            spikes += assert_matches_reference(&board, &reference, &format!("seed {seed} step {t}"));
+        }
+        assert!(spikes > 100, "the test network is active ({spikes} spikes)");
+        assert!(q_overflows > 0, "the heavy rows wrap q");
+    }
 }

@@ -13,12 +13,12 @@
 use std::collections::{BTreeMap, BTreeSet, BinaryHeap, HashMap, HashSet};
 
 use chip::{BoardSpec, CoreAddress, Resource};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::block::Block;
 
 /// The allocation strategies.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
 pub enum Allocator {
     #[default]
     CorePerBlock,
@@ -63,7 +63,7 @@ impl std::str::FromStr for Allocator {
 pub type CompartmentConfig = (i32, i32, i32, bool);
 
 /// What one block needs from a core.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct BlockNeeds {
     pub label: String,
     pub compartments: u64,
@@ -165,7 +165,7 @@ impl BlockNeeds {
 }
 
 /// The compiler's running account of one core (the allocator's bookkeeping).
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CoreAccount {
     pub address: CoreAddress,
     pub blocks: Vec<usize>,
@@ -376,12 +376,15 @@ fn first_unused(
 pub const PACK_WINDOW: usize = 4;
 
 /// The live state of an allocator, kept so that a running board can grow with the same strategy.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct AllocState {
     pub allocator: Allocator,
     pub cores: Vec<CoreAccount>,
     /// Where each block is: (index into `cores`).
     pub block_core: Vec<usize>,
+    /// Written sorted, so that equal states give equal checkpoint bytes.
+    #[serde(with = "crate::live_serde::sorted_set")]
     used: HashSet<CoreAddress>,
     next_per_chip: Vec<u32>,
     next_global: u64,
@@ -558,6 +561,31 @@ impl AllocState {
         if i < cp.cores_len && !cp.saved.iter().any(|(c, _)| *c == i) {
             cp.saved.push((i, self.cores[i].clone()));
         }
+    }
+
+    /// The invariants a deserialized state must keep for later placements not to index out of
+    /// range: the cores in use are exactly the accounted ones, on the board, and the cursors name
+    /// the board's chips.
+    pub(crate) fn check(&self, spec: &BoardSpec) -> Result<(), String> {
+        if self.next_per_chip.len() != spec.n_chips as usize {
+            return Err(format!(
+                "the allocator tracks {} chips, the board has {}",
+                self.next_per_chip.len(),
+                spec.n_chips
+            ));
+        }
+        if self.used.len() != self.cores.len() || self.cores.iter().any(|c| !self.used.contains(&c.address)) {
+            return Err("the allocator's cores in use are not its accounted cores".into());
+        }
+        for c in &self.cores {
+            if c.address.chip.0 >= spec.n_chips || c.address.core.0 >= spec.chip.cores_per_chip {
+                return Err(format!("the allocator accounts for {}, which is not on the board", c.address));
+            }
+        }
+        if let Some(&bad) = self.open.iter().find(|&&c| c >= self.cores.len()) {
+            return Err(format!("open core {bad} of {} accounted cores", self.cores.len()));
+        }
+        Ok(())
     }
 
     /// Cores a `pack` placement may add to.

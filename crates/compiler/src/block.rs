@@ -5,19 +5,19 @@
 //! Two stages share the shapes: [`FloatBlock`] (float32 parameters, before discretization) and
 //! [`Block`] (the chip's integers).
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// Index of a block in the compiled model's block list.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 pub struct BlockIdx(pub usize);
 
 /// Index of an input (a spike source that occupies no core) in the compiled model's input list.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 pub struct InputIdx(pub usize);
 
 /// One weight entry of a synapse group: an `n_atoms x n_targets` matrix of weights and the local
 /// target compartment of each weight, row-major.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct WeightEntry<W> {
     pub n_atoms: usize,
     pub n_targets: usize,
@@ -47,7 +47,7 @@ impl<W: Copy> WeightEntry<W> {
 
 /// How spikes address a synapse group: one axon per source (discrete) or shared weights with
 /// compartment bases (population axons, 16 or 32 bits per spike).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub enum PopType {
     Discrete,
     Pop16,
@@ -82,7 +82,7 @@ impl PopType {
 
 /// A synapse group's memory format (nengo-loihi's `SynapseConfig`). The stored fields are the
 /// encoded ones; the `real_*` methods decode them.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub struct SynapseFormat {
     /// Weight exponent: an integer weight is `weight_mant << (6 + weight_exp)`.
     pub weight_exp: i32,
@@ -166,7 +166,7 @@ pub fn idx_bits_for(max_index: Option<u32>) -> Option<u8> {
 }
 
 /// Synapse-memory chunking constants (per core type).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct SynapseMemoryLayout {
     pub chunk_header_bits: u64,
     pub word_bits: u64,
@@ -180,7 +180,7 @@ impl Default for SynapseMemoryLayout {
 }
 
 /// A synapse group: the weights a block receives through `n_axons` input axons.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SynapseGroup<W, L> {
     pub label: String,
     pub n_axons: usize,
@@ -217,7 +217,7 @@ impl<W, L> SynapseGroup<W, L> {
 }
 
 /// Learning inputs of a float synapse, before discretization.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum FloatLearning {
     /// nengo-loihi's PES: `learning_rate` already includes the learn-epoch factor, `tracing_tau`
     /// is in steps, `tracing_mag` in float trace units.
@@ -228,14 +228,14 @@ pub enum FloatLearning {
 }
 
 /// Discretized learning parameters of a synapse.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum Learning {
     Pes(PesParams),
     Rule { rule: String, reinforcement: Option<String> },
 }
 
 /// nengo-loihi's PES parameters as the chip uses them.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PesParams {
     pub train_epoch: u32,
     pub learn_epoch: u32,
@@ -256,14 +256,14 @@ pub type FloatSynapse = SynapseGroup<f32, FloatLearning>;
 pub type Synapse = SynapseGroup<i32, Learning>;
 
 /// Where an axon group's spikes go.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub struct SynapseTarget {
     pub block: BlockIdx,
     pub synapse: usize,
 }
 
 /// An output axon group of a block or an input.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Axon {
     pub label: String,
     pub target: SynapseTarget,
@@ -293,7 +293,7 @@ impl Axon {
 }
 
 /// Compartment parameters before discretization (float32 where nengo-loihi keeps float32).
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FloatCompartments {
     pub decay_u: Vec<f32>,
     pub decay_v: Vec<f32>,
@@ -322,7 +322,7 @@ impl FloatCompartments {
 }
 
 /// Compartment parameters as the chip holds them.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Compartments {
     pub decay_u: Vec<i32>,
     pub decay_v: Vec<i32>,
@@ -360,7 +360,7 @@ impl Compartments {
 }
 
 /// A block before discretization.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FloatBlock {
     pub label: String,
     pub compartments: FloatCompartments,
@@ -371,7 +371,7 @@ pub struct FloatBlock {
 }
 
 /// A discretized block.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Block {
     pub label: String,
     pub compartments: Compartments,

@@ -7,7 +7,7 @@ use chip::{
     AxonIdx, AxonTarget, BoardImage, BoardSpec, CompartmentIdx, CompartmentParams, CoreAddress, CoreImage,
     CoreNoise, HostSource, InputAxon, Resource, SynapseEntry, SynapseEntryIdx, SynapseGroupIdx, SynapseRow,
 };
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::allocate::{
     allocate, chip_format, engine_rule, learning_key, AllocError, AllocState, Allocator, BlockNeeds,
@@ -54,14 +54,14 @@ impl CompileError {
 }
 
 /// Where a block sits: its core and the offset of its first compartment there.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Placement {
     pub core: CoreAddress,
     pub compartment_offset: u32,
 }
 
 /// A probe resolved to compartments.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ResolvedProbe {
     pub label: String,
     pub kind: ProbeKind,
@@ -71,7 +71,7 @@ pub struct ResolvedProbe {
 }
 
 /// A step current resolved to chip current units per compartment.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ResolvedCurrent {
     pub label: String,
     pub start: u64,
@@ -80,7 +80,7 @@ pub struct ResolvedCurrent {
 }
 
 /// An input of the compiled network: its host sources (one per input neuron) and schedule.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CompiledInput {
     pub label: String,
     pub schedule: InputSchedule,
@@ -91,7 +91,7 @@ pub struct CompiledInput {
 /// A learning synapse group on a core. For a learning-engine rule, `learning_profile` is the
 /// index into the core's `CoreImage::learning_profiles` that the (plastic) group names; for PES it
 /// numbers the host-side PES learners of the core (the group itself stays static on the chip).
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct LearningSite {
     pub core: CoreAddress,
     pub synapse_group: u32,

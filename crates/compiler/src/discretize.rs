@@ -5,7 +5,7 @@
 // Negated comparisons are deliberate: they also reject NaN.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::block::{
     Block, Compartments, FloatBlock, FloatCompartments, FloatLearning, FloatSynapse, Learning, PesParams,
@@ -48,7 +48,7 @@ pub fn learn_overflow_bits(n_factors: i32) -> i32 {
 }
 
 /// Which scaling branch the discretizer took.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum ScaleBranch {
     /// Scaled from the largest weight.
     Weights,
@@ -59,7 +59,7 @@ pub enum ScaleBranch {
 }
 
 /// The weight scale: a scalar under [`ScaleBranch::Weights`], one value per compartment otherwise.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum WeightScale {
     Scalar(f64),
     PerCompartment(Vec<f64>),
@@ -75,7 +75,7 @@ impl WeightScale {
 }
 
 /// The discretizer's intermediates (nengo-loihi's `discretize_info`).
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct DiscretizeInfo {
     pub branch: ScaleBranch,
     /// Largest |weight| over the block's synapses (a float32 value).
@@ -474,7 +474,7 @@ pub(crate) fn discretize_synapse(
 }
 
 /// Neuron kinds nengo-loihi configures compartments for.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub enum NeuronKind {
     Lif { tau_rc: f64, tau_ref: f64, min_voltage: f64 },
     Relu { tau_ref: f64 },

@@ -3,7 +3,9 @@
 //! It turns a [`Network`] (populations, inputs, connections, probes; written with the builder API
 //! or as a RON file) into float blocks, splits blocks larger than a core, discretizes them exactly
 //! as nengo-loihi 1.1 does, places them on cores with one of several allocators, and accounts for
-//! every per-core resource. It also grows a running board ("spawning") without moving anything.
+//! every per-core resource. It also grows a running board ("spawning") without moving anything; a
+//! running [`Live`] network has a deterministic serde form (its board's snapshot and the compiler's
+//! bookkeeping, checked on reading) for training checkpoints.
 //!
 //! It is not an emulator (that is `chip`) and does no I/O: callers hand it text and get values back.
 
@@ -13,6 +15,7 @@ mod compile;
 mod discretize;
 mod grow;
 mod learn;
+mod live_serde;
 mod lower;
 mod network;
 mod numeric;

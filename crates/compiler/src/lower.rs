@@ -7,7 +7,7 @@
 
 use std::collections::HashMap;
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::block::{
     idx_bits_for, Axon, Block, BlockIdx, Compartments, FloatBlock, FloatLearning, PopType, SynapseFormat,
@@ -25,7 +25,7 @@ const PES_DEFAULT_LEARNING_RATE: f64 = 1e-4;
 const PES_DEFAULT_PRE_TAU: f64 = 0.005;
 
 /// A block before discretization: float parameters, or chip integers given directly.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum ModelBlock {
     Float(FloatBlock),
     Fixed(Block),
@@ -59,7 +59,7 @@ impl ModelBlock {
 }
 
 /// How an input produces spikes.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum InputSchedule {
     Spikes(Vec<(u64, Vec<usize>)>),
     Regular { period: u64, phase: u64 },
@@ -86,7 +86,7 @@ impl InputSchedule {
 }
 
 /// A spike input of the model.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ModelInput {
     pub label: String,
     pub n_sources: usize,
@@ -95,7 +95,7 @@ pub struct ModelInput {
 }
 
 /// A time-limited current into a population, in its float bias units.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct StepCurrent {
     pub label: String,
     pub population: usize,
@@ -105,7 +105,7 @@ pub struct StepCurrent {
 }
 
 /// Where a model block came from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct BlockOrigin {
     pub population: usize,
     /// The population's neurons `start..stop` (all of them unless split).
@@ -114,7 +114,7 @@ pub struct BlockOrigin {
 }
 
 /// The network as blocks and inputs.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Model {
     pub dt: f64,
     pub blocks: Vec<ModelBlock>,

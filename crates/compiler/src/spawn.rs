@@ -60,7 +60,8 @@ pub struct SpawnReport {
     pub cores_in_use: usize,
 }
 
-/// A compiled network running on a board that can grow.
+/// A compiled network running on a board that can grow. Its serde form (for checkpoints) is
+/// deterministic and checked on reading (module `live_serde`).
 pub struct Live {
     pub board: Board,
     pub compiled: Compiled,
@@ -78,7 +79,7 @@ pub struct Live {
     pub(crate) reward_channel_of: HashMap<(CoreAddress, String), u32>,
     /// Channels created by the running growth whose reward outputs still have to be wired:
     /// (core of the channel, channel, population label).
-    pending_rewards: Vec<(CoreAddress, u32, String)>,
+    pub(crate) pending_rewards: Vec<(CoreAddress, u32, String)>,
 }
 
 fn invalid(object: impl Into<String>, message: impl Into<String>) -> CompileError {

@@ -4,6 +4,8 @@
 //! inputs (listed, regular, host-pushed), step and constant currents, float weights, and spike,
 //! voltage and current probes. Populations, inputs, connections and probes can be added between
 //! steps, so a growing network (the BMU agents spawn an ensemble per new state) runs as it grows.
+//! A simulator serializes (serde) as its network and its dynamic state, and reads back by being
+//! rebuilt from that network, so training checkpoints can hold it (docs/reliability.md).
 //!
 //! Units follow the chip so that the same `Network` can run here and on the chip for comparison:
 //! a spike is one event (not 1/dt); a spike through weight `w` adds `gain * w` to its target's

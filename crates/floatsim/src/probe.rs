@@ -4,7 +4,7 @@ use compiler::ProbeKind;
 
 /// One spike: the step it happened in (1-based) and its time, which under
 /// [`crate::LifStepping::Exact`] lies inside the step (nengo's fractional spike timing).
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SpikeEvent {
     pub step: u64,
     /// Index into the probe's neuron list.

@@ -10,21 +10,23 @@ use crate::error::SimError;
 use crate::neuron::{lif_step_chip_like, lif_step_exact, relu_step, LifParams, LifStepping, StepOutcome};
 use crate::probe::{ProbeRecord, SpikeEvent};
 
+mod snapshot;
+
 /// A population, in the order it was added (= its index in [`Simulator::network`]).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize)]
 pub struct PopulationId(pub u32);
 /// An input (spike source or current), in the order it was added.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize)]
 pub struct InputId(pub u32);
 /// A connection, in the order it was added.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize)]
 pub struct ConnectionId(pub u32);
 /// A probe, in the order it was added.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize)]
 pub struct ProbeId(pub u32);
 
 /// A label resolved to what it names.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum SourceRef {
     Population(PopulationId),
     Input(InputId),
@@ -108,6 +110,9 @@ struct ConnectionState {
 }
 
 /// A float simulation of a [`Network`] that can grow between steps.
+///
+/// Its serde form (for checkpoints) is the network plus the dynamic state; reading it rebuilds the
+/// simulator from the network and checks the state's shape against it (module `snapshot`).
 ///
 /// Per step `t` (1-based): spikes fired in step `t - 1` (by populations, scheduled inputs and host
 /// pushes made since the last step) are delivered `delay` steps later; each population low-passes

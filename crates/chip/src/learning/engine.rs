@@ -9,11 +9,12 @@ use super::error::LearningError;
 use super::evaluate::{
     product_f64, product_fixed, rule_f64, ACCUMULATOR_FRACTION_BITS, ACCUMULATOR_MAX, ACCUMULATOR_MIN,
 };
+use super::kernel::{Batch, Kernel, KernelBanks, KERNEL_BATCH};
 use super::profile::{
     Evaluation, LearningProfile, ProfileKind, RewardChannelIdx, Rounding, SignMode, Strategies, TimeCounter,
     TraceGranularity, TraceKind,
 };
-use super::random::{LearningRandomness, RandomSite};
+use super::random::{Carry, LearningRandomness, PrngCarry, RandomSite, SiteCarry, WordCarry};
 use super::schedule::EpochClock;
 use super::trace::{saturate, TraceRule, TRACE_MAX};
 
@@ -124,7 +125,7 @@ impl TraceBank {
     /// Rebuilds `H[0..=T]` for every owner and trace: decay, then the impulse at the last spike.
     /// Only owners with a nonzero trace or a spike are visited, in ascending order: the others
     /// stay exactly 0 and would draw nothing, so the draws are those of a scan over all owners.
-    fn rebuild_history(&mut self, rng: &mut dyn LearningRandomness) {
+    fn rebuild_history(&mut self, carry: &mut impl Carry) {
         let n = self.rules.len();
         let len = self.history_len;
         if n == 0 {
@@ -136,9 +137,22 @@ impl TraceBank {
         }
         let mut owners = std::mem::take(&mut self.rebuilt);
         owners.clear();
-        owners.extend_from_slice(&self.live);
-        owners.extend(self.spiked.iter().copied().filter(|&o| !self.listed[o as usize]));
-        owners.sort_unstable();
+        if (self.live.len() + self.spiked.len()) * DENSE_OWNER_RATIO >= self.n_owners {
+            // Most owners are visited: one pass over the flags is cheaper than sorting the lists,
+            // and gives the same owners (`listed` marks `live`, a spike time marks `spiked`).
+            // Branch-free: every owner is written, and the count advances only past the wanted ones.
+            owners.resize(self.n_owners, 0);
+            let mut kept = 0;
+            for (o, (&listed, &spike)) in self.listed.iter().zip(&self.last_spike).enumerate() {
+                owners[kept] = o as u32;
+                kept += usize::from(listed | (spike > 0));
+            }
+            owners.truncate(kept);
+        } else {
+            owners.extend_from_slice(&self.live);
+            owners.extend(self.spiked.iter().copied().filter(|&o| !self.listed[o as usize]));
+            owners.sort_unstable();
+        }
         for &owner in &owners {
             let owner = owner as usize;
             let spike = usize::from(self.last_spike[owner]);
@@ -151,9 +165,13 @@ impl TraceBank {
                 }
                 self.history[base] = v;
                 for h in 1..len {
-                    v = rule.decay.apply(v, rule.kind, owner, rng);
+                    v = rule.decay.apply_with(v, rule.kind, owner, carry);
                     if spike == h {
-                        v = rule.impulse.add_to(v, RandomSite::TraceImpulse { trace: rule.kind, owner }, rng);
+                        v = rule.impulse.add_with(
+                            v,
+                            RandomSite::TraceImpulse { trace: rule.kind, owner },
+                            carry,
+                        );
                     }
                     self.history[base + h] = v;
                 }
@@ -205,6 +223,10 @@ impl TraceBank {
         self.values.get(owner * self.rules.len() + k).copied()
     }
 }
+
+/// A trace rebuild scans every owner's flags instead of sorting its owner lists once the lists
+/// hold at least one owner in this many.
+const DENSE_OWNER_RATIO: usize = 8;
 
 /// What a per-synapse profile's rule saw at the last step (brian2-loihi's `*_seen` arrays).
 #[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -287,6 +309,11 @@ struct SynapseIndex {
     by_post: Vec<u32>,
     /// One bit per synapse: a candidate of the running learning phase (all clear between phases).
     marks: Vec<u64>,
+    /// Pre index `a`'s synapses are exactly `pre_start[a]..pre_start[a + 1]` (the chip's
+    /// row-major layout): a row whose every synapse is a candidate is then run as a range.
+    /// An execution plan, not state: not in snapshots (see `LearningEngine::adopt_plan`).
+    #[serde(skip)]
+    rows_contiguous: bool,
 }
 
 /// Bits per word of [`SynapseIndex::marks`].
@@ -330,6 +357,7 @@ impl SynapseIndex {
             post_start,
             by_post,
             marks: vec![0; pre_axon.len().div_ceil(MARK_WORD_BITS)],
+            rows_contiguous: pre_axon.windows(2).all(|w| w[0] <= w[1]),
         }
     }
 
@@ -422,12 +450,16 @@ impl FixedRule {
 enum Candidates {
     /// A product needs no spike this epoch (an active `uK` without spike factors): all of them.
     All,
-    /// The marked synapses, whose marks lie in words `first_word..end_word`.
-    Marked {
-        first_word: usize,
-        end_word: usize,
-    },
-    None,
+    /// The marked synapses, whose marks lie in words `first_word..end_word` (empty when
+    /// `first_word >= end_word`), and every synapse of the rows in `full_rows` (ascending pre
+    /// indices of a contiguous layout, whose marks may be set or not).
+    Marked { first_word: usize, end_word: usize, full_rows: Vec<u32> },
+}
+
+/// One visit of [`visit_candidates`]: a synapse, or a whole row's range of synapses.
+enum Visit {
+    One(usize),
+    Range { pre: usize, start: usize, end: usize },
 }
 
 /// What every synapse of one learning phase reads besides its own variables.
@@ -455,6 +487,12 @@ pub struct LearningEngine {
     gates: Vec<ProductGate>,
     /// The rules prepared for the fixed-point datapath (empty under f64 evaluation).
     fixed_rules: Vec<FixedRule>,
+    /// The batched kernel for fixed-point profiles with per-neuron traces (`None`: the general
+    /// interpreter runs). An execution plan derived from the profile, not state: snapshots leave
+    /// it out, so that their format does not follow the engine's optimisations, and a restored
+    /// engine takes it from a freshly built one (`adopt_plan`).
+    #[serde(skip)]
+    kernel: Option<Kernel>,
     /// The synapse view's layout, bound once by the chip or checked against each view.
     index: SynapseIndex,
     /// Synapses whose rules ran in the last `end_step` (skipped, gated-off synapses not counted).
@@ -462,6 +500,9 @@ pub struct LearningEngine {
     /// Tests: evaluate every synapse at every epoch end (the reference the index must match).
     #[cfg(test)]
     pub(super) full_scan: bool,
+    /// Tests: run the general interpreter even where the kernel applies (the kernel's reference).
+    #[cfg(test)]
+    pub(super) force_interpreter: bool,
 }
 
 impl LearningEngine {
@@ -524,14 +565,25 @@ impl LearningEngine {
                 }
                 Evaluation::Float64 => Vec::new(),
             },
+            kernel: Kernel::compile(&profile, &strategies),
             index: SynapseIndex::default(),
             #[cfg(test)]
             full_scan: false,
+            #[cfg(test)]
+            force_interpreter: false,
             profile,
             strategies,
             shape,
             last_updates: 0,
         })
+    }
+
+    /// Takes the execution plan (the batched kernel, the layout flag) of `fresh`, an engine built
+    /// for the same profile and synapse layout: a restored engine's plan is not in the snapshot.
+    /// The plan changes how the rules are evaluated, never what they compute.
+    pub(crate) fn adopt_plan(&mut self, fresh: &mut LearningEngine) {
+        self.kernel = fresh.kernel.take();
+        self.index.rows_contiguous = fresh.index.rows_contiguous;
     }
 
     pub fn profile(&self) -> &LearningProfile {
@@ -751,6 +803,11 @@ impl LearningEngine {
         synapses: &mut PlasticSynapses<'_>,
         rng: &mut dyn LearningRandomness,
     ) -> Result<bool, LearningError> {
+        self.check_bound_view(synapses)?;
+        Ok(self.run_end_step(synapses, rng))
+    }
+
+    fn check_bound_view(&self, synapses: &PlasticSynapses<'_>) -> Result<(), LearningError> {
         self.check_view_lengths(synapses)?;
         if self.per_synapse.is_some() {
             self.check_view_indices(synapses.pre_axon, synapses.post_compartment)?;
@@ -764,22 +821,42 @@ impl LearningEngine {
         debug_assert!(
             self.per_synapse.is_some() || self.index.matches(synapses.pre_axon, synapses.post_compartment)
         );
-        Ok(self.run_end_step(synapses, rng))
+        Ok(())
     }
 
     fn run_end_step(&mut self, synapses: &mut PlasticSynapses<'_>, rng: &mut dyn LearningRandomness) -> bool {
+        if self.per_synapse.is_none() && self.clock.epoch_ends() {
+            if let Some(words) = rng.uniform_words() {
+                return self.run_end_step_with(synapses, &mut WordCarry(words));
+            }
+        }
+        self.run_end_step_with(synapses, &mut SiteCarry(rng))
+    }
+
+    fn run_end_step_with(&mut self, synapses: &mut PlasticSynapses<'_>, carry: &mut impl Carry) -> bool {
         self.last_updates = 0;
         let ran = if self.per_synapse.is_some() {
-            self.per_synapse_step(synapses, rng);
+            carry.with_dyn(|rng| self.per_synapse_step(synapses, rng));
             true
         } else if self.clock.epoch_ends() {
-            self.learning_phase(synapses, rng);
+            self.learning_phase(synapses, carry);
             true
         } else {
             false
         };
         self.clock.advance();
         ran
+    }
+
+    /// [`LearningEngine::end_step_bound`] drawing from the chip's core PRNG directly: the
+    /// decisions of `StochasticRounding(|| prng.next_u64())`, without a dynamic call per draw.
+    pub(crate) fn end_step_bound_prng(
+        &mut self,
+        synapses: &mut PlasticSynapses<'_>,
+        prng: &mut PrngCarry,
+    ) -> Result<bool, LearningError> {
+        self.check_bound_view(synapses)?;
+        Ok(self.run_end_step_with(synapses, prng))
     }
 
     /// Ends a step that ends no epoch of a per-neuron profile (what [`LearningEngine::end_step`]
@@ -814,10 +891,10 @@ impl LearningEngine {
         std::array::from_fn(|k| counter % (1u32 << k) == 0)
     }
 
-    fn learning_phase(&mut self, synapses: &mut PlasticSynapses<'_>, rng: &mut dyn LearningRandomness) {
-        self.pre.rebuild_history(rng);
-        self.post.rebuild_history(rng);
-        self.reward.rebuild_history(rng);
+    fn learning_phase(&mut self, synapses: &mut PlasticSynapses<'_>, carry: &mut impl Carry) {
+        self.pre.rebuild_history(carry);
+        self.post.rebuild_history(carry);
+        self.reward.rebuild_history(carry);
         let t_epoch = usize::from(self.profile.t_epoch);
         let channel = self.profile.reward_channel.index();
         let inputs = EpochInputs {
@@ -833,26 +910,129 @@ impl LearningEngine {
         // Synapses are evaluated in ascending order whichever way they are found, so the
         // stochastic-rounding draws come in the order of a scan over all synapses; a synapse none
         // of whose products can be nonzero is left alone and draws nothing.
-        match self.mark_candidates(&inputs) {
-            Candidates::All => {
-                for s in 0..synapses.weight_mant.len() {
-                    self.evaluate_synapse(s, synapses, &inputs, rng);
-                }
-            }
-            Candidates::Marked { first_word, end_word } => {
-                let mut marks = std::mem::take(&mut self.index.marks);
-                for (w, word) in marks.iter_mut().enumerate().take(end_word).skip(first_word) {
-                    let mut bits = std::mem::take(word);
-                    while bits != 0 {
-                        let s = w * MARK_WORD_BITS + bits.trailing_zeros() as usize;
-                        bits &= bits - 1;
-                        self.evaluate_synapse(s, synapses, &inputs, rng);
+        let candidates = self.mark_candidates(&inputs);
+        let mut marks = std::mem::take(&mut self.index.marks);
+        let n = synapses.weight_mant.len();
+        #[cfg(test)]
+        let use_kernel = !self.force_interpreter;
+        #[cfg(not(test))]
+        let use_kernel = true;
+        match self.kernel.as_ref().filter(|k| use_kernel && k.history_len() == self.pre.history_len) {
+            Some(kernel) => {
+                let banks = KernelBanks {
+                    pre_history: &self.pre.history,
+                    pre_stride: self.pre.rules.len() * self.pre.history_len,
+                    pre_last_spike: &self.pre.last_spike,
+                    post_history: &self.post.history,
+                    post_stride: self.post.rules.len() * self.post.history_len,
+                    post_last_spike: &self.post.last_spike,
+                    post_compartment: &self.index.post_compartment,
+                    t_epoch,
+                    time_dependencies: inputs.time_dependencies,
+                    reward_spiked: inputs.reward_spiked,
+                    reward_trace: inputs.reward_trace,
+                };
+                let mut row = kernel.row_state();
+                let mut batch = Batch::new();
+                let mut updates = 0u64;
+                let index = &self.index;
+                // With a contiguous layout the row of a synapse follows from `pre_start`.
+                let mut row_of_next = 0usize;
+                let mut flush = |batch: &mut Batch, updates: &mut u64| {
+                    if batch.len > 0 {
+                        kernel.run_batch(batch, &mut row, &banks, synapses, carry);
+                        *updates += batch.len as u64;
+                        batch.len = 0;
                     }
-                }
-                self.index.marks = marks;
+                };
+                let candidates = match candidates {
+                    Candidates::Marked { first_word, end_word, full_rows } if index.rows_contiguous => {
+                        // Row by row: a full row as a range, any other row's marks straight into
+                        // its batches; the same synapses in the same (ascending) order.
+                        let words = first_word..end_word;
+                        // No marks at all: `first_word` is usize::MAX and the range is empty.
+                        let (marked_lo, marked_hi) =
+                            (first_word.saturating_mul(MARK_WORD_BITS), end_word * MARK_WORD_BITS);
+                        let mut full = full_rows.iter().copied().peekable();
+                        for a in 0..index.pre_start.len().saturating_sub(1) {
+                            let (start, end) = (index.pre_start[a] as usize, index.pre_start[a + 1] as usize);
+                            let is_full = full.next_if_eq(&(a as u32)).is_some();
+                            if start >= end || (!is_full && (end <= marked_lo || start >= marked_hi)) {
+                                continue;
+                            }
+                            batch.pre = a;
+                            if is_full {
+                                visit_marked(&mut marks, words.clone(), start, end, &mut |_| {});
+                                for chunk_start in (start..end).step_by(KERNEL_BATCH) {
+                                    let chunk_end = (chunk_start + KERNEL_BATCH).min(end);
+                                    for (slot, s) in batch.synapse.iter_mut().zip(chunk_start..chunk_end) {
+                                        *slot = s as u32;
+                                    }
+                                    batch.len = chunk_end - chunk_start;
+                                    flush(&mut batch, &mut updates);
+                                }
+                                continue;
+                            }
+                            visit_marked(&mut marks, words.clone(), start, end, &mut |visit| {
+                                if let Visit::One(s) = visit {
+                                    if batch.len == KERNEL_BATCH {
+                                        flush(&mut batch, &mut updates);
+                                    }
+                                    batch.synapse[batch.len] = s as u32;
+                                    batch.len += 1;
+                                }
+                            });
+                            flush(&mut batch, &mut updates);
+                        }
+                        None
+                    }
+                    other => Some(other),
+                };
+                visit_candidates(candidates, &mut marks, &index.pre_start, n, |visit| match visit {
+                    Visit::One(s) => {
+                        let pre = if index.rows_contiguous {
+                            while index.pre_start[row_of_next + 1] as usize <= s {
+                                row_of_next += 1;
+                            }
+                            row_of_next
+                        } else {
+                            index.pre_axon[s].index()
+                        };
+                        if batch.len == KERNEL_BATCH || (batch.len > 0 && pre != batch.pre) {
+                            flush(&mut batch, &mut updates);
+                        }
+                        batch.pre = pre;
+                        batch.synapse[batch.len] = s as u32;
+                        batch.len += 1;
+                    }
+                    Visit::Range { pre, start, end } => {
+                        flush(&mut batch, &mut updates);
+                        batch.pre = pre;
+                        for chunk_start in (start..end).step_by(KERNEL_BATCH) {
+                            let chunk_end = (chunk_start + KERNEL_BATCH).min(end);
+                            for (slot, s) in batch.synapse.iter_mut().zip(chunk_start..chunk_end) {
+                                *slot = s as u32;
+                            }
+                            batch.len = chunk_end - chunk_start;
+                            flush(&mut batch, &mut updates);
+                        }
+                    }
+                });
+                flush(&mut batch, &mut updates);
+                self.last_updates += updates;
             }
-            Candidates::None => {}
+            None => carry.with_dyn(|rng| {
+                let pre_start = std::mem::take(&mut self.index.pre_start);
+                visit_candidates(Some(candidates), &mut marks, &pre_start, n, |visit| match visit {
+                    Visit::One(s) => self.evaluate_synapse(s, synapses, &inputs, rng),
+                    Visit::Range { start, end, .. } => {
+                        (start..end).for_each(|s| self.evaluate_synapse(s, synapses, &inputs, rng))
+                    }
+                });
+                self.index.pre_start = pre_start;
+            }),
         }
+        self.index.marks = marks;
         self.pre.commit(true);
         self.post.commit(!self.profile.post_traces_external);
         self.reward.commit(true);
@@ -876,6 +1056,7 @@ impl LearningEngine {
             end_word = end_word.max(w + 1);
         };
         let mut all = false;
+        let mut full_rows = Vec::new();
         for gate in &self.gates {
             if gate.time_dependency.is_some_and(|k| !inputs.time_dependencies[k])
                 || (gate.needs_reward_spike && !inputs.reward_spiked)
@@ -887,6 +1068,7 @@ impl LearningEngine {
                     all = true;
                     break;
                 }
+                (true, false) if index.rows_contiguous => full_rows.extend_from_slice(&pre.spiked),
                 (true, false) => {
                     for &a in &pre.spiked {
                         index.of_pre(a).iter().for_each(|&s| mark(s));
@@ -929,11 +1111,9 @@ impl LearningEngine {
             return Candidates::All;
         }
         self.index.marks = marks;
-        if first_word < end_word {
-            Candidates::Marked { first_word, end_word }
-        } else {
-            Candidates::None
-        }
+        full_rows.sort_unstable();
+        full_rows.dedup();
+        Candidates::Marked { first_word, end_word, full_rows }
     }
 
     /// Runs every rule on synapse `s` and writes the results.
@@ -1171,6 +1351,72 @@ impl LearningEngine {
         self.last_updates = synapses.weight_mant.len() as u64;
         traces.pre_spiked.iter_mut().for_each(|f| *f = false);
         traces.post_spiked.iter_mut().for_each(|f| *f = false);
+    }
+}
+
+/// Calls `f` for every candidate synapse in ascending order, whole rows as ranges, clearing the
+/// marks it passes. `pre_start` is the index's row table (read for `full_rows` only).
+#[inline(always)]
+fn visit_candidates(
+    candidates: Option<Candidates>,
+    marks: &mut [u64],
+    pre_start: &[u32],
+    n_synapses: usize,
+    mut f: impl FnMut(Visit),
+) {
+    match candidates {
+        None => {}
+        Some(Candidates::All) => (0..n_synapses).for_each(|s| f(Visit::One(s))),
+        Some(Candidates::Marked { first_word, end_word, full_rows }) => {
+            let words = first_word..end_word;
+            let mut cursor = 0;
+            for &a in &full_rows {
+                let a = a as usize;
+                let (start, end) = (pre_start[a] as usize, pre_start[a + 1] as usize);
+                visit_marked(marks, words.clone(), cursor, start, &mut f);
+                visit_marked(marks, words.clone(), start, end, &mut |_| {});
+                if start < end {
+                    f(Visit::Range { pre: a, start, end });
+                }
+                cursor = cursor.max(end);
+            }
+            visit_marked(marks, words, cursor, n_synapses, &mut f);
+        }
+    }
+}
+
+/// Visits and clears the marks of synapses `from..to` (only words in `words` can hold marks).
+#[inline(always)]
+fn visit_marked(
+    marks: &mut [u64],
+    words: std::ops::Range<usize>,
+    from: usize,
+    to: usize,
+    f: &mut impl FnMut(Visit),
+) {
+    if from >= to {
+        return;
+    }
+    let (first, last) = (from / MARK_WORD_BITS, (to - 1) / MARK_WORD_BITS);
+    let (lo, hi) = (first.max(words.start), last.min(words.end.saturating_sub(1)));
+    if lo > hi {
+        return;
+    }
+    for (w, word) in marks.iter_mut().enumerate().take(hi + 1).skip(lo) {
+        let mut mask = !0u64;
+        if w == first {
+            mask &= !0u64 << (from % MARK_WORD_BITS);
+        }
+        let high = to - w * MARK_WORD_BITS;
+        if w == last && high < MARK_WORD_BITS {
+            mask &= (1u64 << high) - 1;
+        }
+        let mut bits = *word & mask;
+        *word &= !mask;
+        while bits != 0 {
+            f(Visit::One(w * MARK_WORD_BITS + bits.trailing_zeros() as usize));
+            bits &= bits - 1;
+        }
     }
 }
 

@@ -8,6 +8,11 @@
 //! `lava_bitapprox` (the references of `learning-oracle/1`). nengo-loihi's PES rule is a further
 //! learner over the same clock ([`PesLearner`]).
 //!
+//! Fixed-point profiles with per-neuron traces (`loihi1`, `lava_bitapprox`) evaluate their rules
+//! through a batched per-row kernel compiled once per engine; it gives the general interpreter's
+//! values and draws exactly (a proptest compares the two), and the interpreter still runs every
+//! other shape.
+//!
 //! The engine owns no randomness: every stochastic rounding asks a [`LearningRandomness`], which
 //! the chip backs with its core PRNG and the conformance replayer with recorded values. It owns
 //! no synapse table either: it updates a [`PlasticSynapses`] view of the core's table, so a
@@ -16,6 +21,7 @@
 mod engine;
 mod error;
 mod evaluate;
+mod kernel;
 mod pes;
 mod profile;
 mod random;
@@ -41,5 +47,7 @@ pub use trace::{
     TRACE_BITS, TRACE_MAX,
 };
 
+#[cfg(test)]
+mod kernel_tests;
 #[cfg(test)]
 mod tests;

@@ -6,11 +6,12 @@
 
 use crate::ids::{AxonIdx, CompartmentIdx};
 use crate::image::CoreImage;
+use crate::prng::CorePrng;
 
 use super::engine::{EngineShape, LearningEngine, PlasticSynapses};
 use super::error::LearningError;
 use super::profile::{ProfileKind, RewardChannelIdx};
-use super::random::StochasticRounding;
+use super::random::PrngCarry;
 use microcode::Variable;
 
 /// Marks a flat synapse row that no plastic profile owns.
@@ -212,11 +213,25 @@ impl CoreLearning {
         syn_weight: &mut [i16],
         syn_delay: &mut [u8],
         delay_limit: u8,
-        next_u64: &mut dyn FnMut() -> u64,
+        prng: &mut CorePrng,
+    ) -> Result<u64, LearningError> {
+        // The engines own the generator for the step (their hot loops run on a stack copy of
+        // it); the same words in the same order, and the core's state advances by exactly those.
+        let mut carry = PrngCarry(prng.clone());
+        let result = self.end_step_with(syn_weight, syn_delay, delay_limit, &mut carry);
+        *prng = carry.0;
+        result
+    }
+
+    fn end_step_with(
+        &mut self,
+        syn_weight: &mut [i16],
+        syn_delay: &mut [u8],
+        delay_limit: u8,
+        carry: &mut PrngCarry,
     ) -> Result<u64, LearningError> {
         let mut updates = 0;
         for t in &mut self.tables {
-            let mut rng = StochasticRounding(&mut *next_u64);
             let learns = t.engine.epoch_ends() || t.engine.seen().is_some();
             let n = t.layout.flat.len();
             let synaptic_delay = t.uses_delay && t.delay_is_synaptic;
@@ -232,7 +247,7 @@ impl CoreLearning {
                         delay,
                         tag: &mut t.tag,
                     };
-                    t.engine.end_step_bound(&mut view, &mut rng)?;
+                    t.engine.end_step_bound_prng(&mut view, carry)?;
                     if synaptic_delay {
                         syn_delay[start..start + n].iter_mut().for_each(|d| *d = (*d).min(delay_limit));
                     }
@@ -251,7 +266,7 @@ impl CoreLearning {
                         delay: &mut t.delay,
                         tag: &mut t.tag,
                     };
-                    t.engine.end_step_bound(&mut view, &mut rng)?;
+                    t.engine.end_step_bound_prng(&mut view, carry)?;
                     for (k, &s) in t.layout.flat.iter().enumerate() {
                         syn_weight[s as usize] = t.weight[k];
                         if synaptic_delay {

@@ -405,10 +405,10 @@ fn loihi1_with_the_core_prng_rounds_without_bias() {
     }
 }
 
-/// A deterministic word stream for the index-vs-scan comparison.
-struct WordStream(u64);
+/// A deterministic word stream (splitmix64) for the index-vs-scan and kernel comparisons.
+pub(super) struct WordStream(pub(super) u64);
 impl WordStream {
-    fn next_u64(&mut self) -> u64 {
+    pub(super) fn next_u64(&mut self) -> u64 {
         self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
         let mut z = self.0;
         z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);

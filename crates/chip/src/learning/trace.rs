@@ -2,7 +2,7 @@
 //! with a stochastic carry, in the three flavours the profiles need.
 
 use super::profile::{TraceDecay, TraceKind, TraceParams};
-use super::random::{LearningRandomness, RandomSite};
+use super::random::{Carry, LearningRandomness, RandomSite, SiteCarry};
 
 /// Trace width (Loihi 1): values saturate at 2^7 - 1.
 pub const TRACE_BITS: u32 = microcode::TRACE_BITS;
@@ -40,8 +40,14 @@ impl Impulse {
 
     /// `clip(value + whole + carry, 0, TRACE_MAX)`, the carry drawn at `site`.
     pub fn add_to(&self, value: u8, site: RandomSite, rng: &mut dyn LearningRandomness) -> u8 {
-        let carry = rng.carry(site, self.fraction_f64());
-        saturate(i32::from(value) + i32::from(self.whole) + carry)
+        self.add_with(value, site, &mut SiteCarry(rng))
+    }
+
+    /// [`Impulse::add_to`] with the engine's carry source.
+    #[inline]
+    pub(crate) fn add_with(&self, value: u8, site: RandomSite, carry: &mut impl Carry) -> u8 {
+        let carry = carry.fixed(|| site, u64::from(self.fraction), IMPULSE_FRACTION_BITS);
+        saturate(i32::from(value) + i32::from(self.whole) + carry as i32)
     }
 }
 
@@ -87,20 +93,27 @@ impl DecayStep {
 
     /// Decays `value` by one step.
     pub fn apply(&self, value: u8, trace: TraceKind, owner: usize, rng: &mut dyn LearningRandomness) -> u8 {
+        self.apply_with(value, trace, owner, &mut SiteCarry(rng))
+    }
+
+    /// [`DecayStep::apply`] with the engine's carry source.
+    #[inline]
+    pub(crate) fn apply_with(&self, value: u8, trace: TraceKind, owner: usize, carry: &mut impl Carry) -> u8 {
         let site = RandomSite::TraceDecay { trace, owner };
         match *self {
             DecayStep::Reset => 0,
             DecayStep::Float { factor } => {
                 let v = factor * f64::from(value);
                 let whole = v.floor();
-                saturate(whole as i32 + rng.carry(site, v - whole))
+                saturate(whole as i32 + carry.float(site, v - whole))
             }
             DecayStep::Fixed { multiplier } => {
                 let product = u32::from(value) * multiplier;
                 let whole = product >> DECAY_FRACTION_BITS;
-                let fraction = f64::from(product & ((1 << DECAY_FRACTION_BITS) - 1))
-                    / f64::from(1u32 << DECAY_FRACTION_BITS);
-                saturate(whole as i32 + rng.carry(site, fraction))
+                let remainder = product & ((1 << DECAY_FRACTION_BITS) - 1);
+                saturate(
+                    whole as i32 + carry.fixed(|| site, u64::from(remainder), DECAY_FRACTION_BITS) as i32,
+                )
             }
         }
     }

@@ -157,6 +157,8 @@ pub struct Reference {
     /// spikes routed for the next step: (core, axon, atom)
     pub routed: Vec<(usize, usize, usize)>,
     pub spiked: Vec<Vec<usize>>,
+    /// Overflows of the last step, summed over cores: q, u, u2.
+    pub overflows: [u64; 3],
     pub t: u64,
 }
 
@@ -182,6 +184,7 @@ impl Reference {
             pending: BTreeMap::new(),
             routed: Vec::new(),
             spiked: vec![Vec::new(); n],
+            overflows: [0; 3],
             t: 0,
         }
     }
@@ -223,6 +226,7 @@ impl Reference {
             *self.pending.entry((t, cur.core.index(), cur.compartment.index())).or_insert(0) +=
                 cur.current as i64;
         }
+        self.overflows = [0; 3];
         for c in 0..self.image.cores.len() {
             self.spiked[c].clear();
             let core = self.image.cores[c].clone();
@@ -239,13 +243,17 @@ impl Reference {
                 if !core.noise.at_membrane {
                     q += noise;
                 }
-                let q = ref_wrap(q, 21);
-                let u = ref_wrap(ref_dec(self.u[c][i], 4095 - p.decay_u as i64) + q, 23);
-                let mut u2 = u + p.bias_mant as i64 * (1 << p.bias_exp);
+                let q_wrapped = ref_wrap(q, 21);
+                self.overflows[0] += (q_wrapped != q) as u64;
+                let u_sum = ref_dec(self.u[c][i], 4095 - p.decay_u as i64) + q_wrapped;
+                let u = ref_wrap(u_sum, 23);
+                self.overflows[1] += (u != u_sum) as u64;
+                let mut u2_sum = u + p.bias_mant as i64 * (1 << p.bias_exp);
                 if core.noise.at_membrane {
-                    u2 += noise;
+                    u2_sum += noise;
                 }
-                let u2 = ref_wrap(u2, 23);
+                let u2 = ref_wrap(u2_sum, 23);
+                self.overflows[2] += (u2 != u2_sum) as u64;
                 let mut v = ref_wrap(ref_dec(self.v[c][i], 4096 - p.decay_v as i64) + u2, 31);
                 v = v.clamp(core.vmin as i64, core.vmax as i64);
                 if self.refr[c][i] > 0 {

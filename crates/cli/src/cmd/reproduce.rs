@@ -114,9 +114,32 @@ fn our_footnotes(args: &Args) -> Vec<String> {
     ]
 }
 
-fn variants(args: &Args) -> Vec<Variant> {
+/// How the chip variants' boards run: settings that change speed, never results. `bmu reproduce`
+/// uses the defaults (no option: cli.md has none for it); the unit tests below run both idle-skip
+/// settings and compare the files.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) struct ChipBoardSettings {
+    /// Skip idle cores and compartments (`chip::BoardOptions::skip_idle_cores`).
+    pub(crate) skip_idle: bool,
+    /// Worker threads per board (`chip::BoardOptions::threads`).
+    pub(crate) board_threads: usize,
+}
+
+impl Default for ChipBoardSettings {
+    fn default() -> Self {
+        let o = BmuChipSingleOptions::default();
+        ChipBoardSettings { skip_idle: o.skip_idle, board_threads: o.board_threads }
+    }
+}
+
+fn variants(args: &Args, board: ChipBoardSettings) -> Vec<Variant> {
     let chip_single = |update| {
-        AgentConfig::BmuChipSingle(BmuChipSingleOptions { update, ..BmuChipSingleOptions::default() })
+        AgentConfig::BmuChipSingle(BmuChipSingleOptions {
+            update,
+            skip_idle: board.skip_idle,
+            board_threads: board.board_threads,
+            ..BmuChipSingleOptions::default()
+        })
     };
     #[cfg(feature = "ddqn")]
     let ddqn: Result<AgentConfig, String> = if args.skip_ddqn {
@@ -135,6 +158,8 @@ fn variants(args: &Args) -> Vec<Variant> {
     let per_ensemble = |allocator| {
         Ok(AgentConfig::BmuChipPerEnsemble(agents::BmuChipEnsembleOptions {
             allocator,
+            skip_idle: board.skip_idle,
+            board_threads: board.board_threads,
             ..agents::BmuChipEnsembleOptions::default()
         }))
     };
@@ -237,6 +262,11 @@ fn svg_name(kind: &str, slug: &str) -> String {
 }
 
 pub fn run(args: Args) -> anyhow::Result<Done> {
+    run_with(args, ChipBoardSettings::default())
+}
+
+/// [`run`] with the chip variants' boards run as `board` says.
+pub(crate) fn run_with(args: Args, board: ChipBoardSettings) -> anyhow::Result<Done> {
     if args.episodes == 0 || args.episodes > super::train::MAX_EPISODES {
         anyhow::bail!("--episodes must be in 1..={}, got {}", super::train::MAX_EPISODES, args.episodes);
     }
@@ -252,7 +282,7 @@ pub fn run(args: Args) -> anyhow::Result<Done> {
         None => "chip-configs/loihi1.ron (embedded)".to_string(),
     };
     std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
-    let mut variants = variants(&args);
+    let mut variants = variants(&args, board);
     // A variant whose agent refuses its options here (e.g. a mode this build lacks) is missing.
     for v in &mut variants {
         if let Ok(config) = &v.config {
@@ -780,4 +810,72 @@ fn write_readme(
     text.push('\n');
     text.push_str(markdown);
     write_atomic(&args.out.join("README.md"), text.as_bytes())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn files_under(root: &Path) -> std::collections::BTreeMap<String, Vec<u8>> {
+        fn walk(root: &Path, dir: &Path, out: &mut std::collections::BTreeMap<String, Vec<u8>>) {
+            for entry in std::fs::read_dir(dir).unwrap() {
+                let path = entry.unwrap().path();
+                if path.is_dir() {
+                    walk(root, &path, out);
+                } else {
+                    let rel = path.strip_prefix(root).unwrap().to_string_lossy().into_owned();
+                    out.insert(rel, std::fs::read(&path).unwrap());
+                }
+            }
+        }
+        let mut out = std::collections::BTreeMap::new();
+        walk(root, root, &mut out);
+        out
+    }
+
+    /// The cheapest reproduction (one seed, a few short episodes; DDQN left out, since it never
+    /// touches a chip) with the chip boards' idle skip on and off, and at 1 and 2 board threads:
+    /// table.json and every per-seed result file are byte-identical.
+    #[test]
+    fn reproduce_writes_the_same_files_with_and_without_the_idle_skip() {
+        let base = std::env::temp_dir().join(format!("bmu-reproduce-skip-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&base);
+        let settings = [
+            ChipBoardSettings { skip_idle: true, board_threads: 1 },
+            ChipBoardSettings { skip_idle: false, board_threads: 1 },
+            ChipBoardSettings { skip_idle: false, board_threads: 2 },
+        ];
+        let mut outputs = Vec::new();
+        for (k, board) in settings.into_iter().enumerate() {
+            let out = base.join(format!("run-{k}"));
+            let args = Args {
+                seeds: Seeds { start: 0, end: 1 },
+                episodes: 12,
+                max_steps: 120,
+                threads: Some(1),
+                quiet: true,
+                out: out.clone(),
+                skip_ddqn: true,
+                ddqn_update_every: 4,
+                chip: None,
+            };
+            run_with(args, board).unwrap();
+            outputs.push(out);
+        }
+        let reference = files_under(&outputs[0]);
+        assert!(reference.contains_key("table.json"));
+        assert!(reference.keys().any(|k| k.starts_with("bmu-chip-per-ensemble-pack/seed-0/")));
+        assert!(reference.keys().any(|k| k.starts_with("bmu-chip-single-on-chip/seed-0/")));
+        for (out, board) in outputs.iter().zip(settings).skip(1) {
+            let other = files_under(out);
+            assert_eq!(reference.keys().collect::<Vec<_>>(), other.keys().collect::<Vec<_>>());
+            for (name, bytes) in &reference {
+                // README.md records wall times; everything else is a pure function of the run.
+                if name != "README.md" {
+                    assert!(bytes == &other[name], "{name} differs under {board:?}");
+                }
+            }
+        }
+        let _ = std::fs::remove_dir_all(&base);
+    }
 }

@@ -187,8 +187,7 @@ pub struct Args {
     pub chip: Option<PathBuf>,
     /// Save every seed's complete training state every N episodes (and at its end) under
     /// DIR/checkpoints/, so that `--resume` can continue after a crash or kill. Written atomically;
-    /// the two newest per seed are kept. Results do not depend on it.
-    /// [synaptic-q, q-table, bmu-chip-single, ddqn]
+    /// the two newest per seed are kept. Results do not depend on it. [every agent]
     #[arg(long, value_name = "N")]
     pub checkpoint_every: Option<usize>,
     /// Continue the run in DIR: reads DIR/run.ron and each seed's newest valid checkpoint (an older
@@ -605,6 +604,7 @@ pub(crate) struct Capture {
 
 /// Runs one agent through the episodes and gathers its results. `exhausted` names the resource
 /// when an agent error is a chip running out.
+#[allow(clippy::too_many_arguments)]
 fn collect<A: Agent + TopologyReport>(
     seed: u64,
     name: AgentName,
@@ -714,6 +714,21 @@ fn chip_extras(
 
 /// [`chip_extras`] of a bmu-chip-single seed.
 fn chip_single_extras(result: &mut SeedResult, agent: &BmuChipSingleAgent, utilization_start: Vec<String>) {
+    chip_extras(
+        result,
+        agent.episode_counts(),
+        utilization_start,
+        agent.utilization_summary(),
+        &agent.utilization(),
+    );
+}
+
+/// [`chip_extras`] of a bmu-chip-per-ensemble seed.
+fn per_ensemble_extras(
+    result: &mut SeedResult,
+    agent: &BmuChipEnsembleAgent,
+    utilization_start: Vec<String>,
+) {
     chip_extras(
         result,
         agent.episode_counts(),
@@ -864,13 +879,7 @@ pub(crate) fn train_seed(
                 &per_ensemble_exhausted,
                 on_episode,
             );
-            chip_extras(
-                &mut result,
-                agent.episode_counts(),
-                utilization_start,
-                agent.utilization_summary(),
-                &agent.utilization(),
-            );
+            per_ensemble_extras(&mut result, &agent, utilization_start);
             result
         }
         #[cfg(feature = "ddqn")]
@@ -1497,14 +1506,17 @@ const CHECKPOINT_DIR: &str = "checkpoints";
 const CHECKPOINT_KIND: [u8; 4] = *b"TRNS";
 /// Checkpoints kept per seed: the newest, and an older one to fall back on if it is damaged.
 const CHECKPOINTS_KEPT: usize = 2;
-const CHECKPOINT_AGENTS: &str = "synaptic-q, q-table, bmu-chip-single, ddqn";
+const CHECKPOINT_AGENTS: &str = AVAILABLE_AGENTS;
 
 fn checkpointable(agent: AgentName) -> bool {
     match agent {
-        AgentName::SynapticQ | AgentName::QTable | AgentName::BmuChipSingle => true,
+        AgentName::SynapticQ
+        | AgentName::QTable
+        | AgentName::BmuFloat
+        | AgentName::BmuChipPerEnsemble
+        | AgentName::BmuChipSingle => true,
+        // Without the feature there is no DDQN to train at all (refused before this is asked).
         AgentName::Ddqn => cfg!(feature = "ddqn"),
-        // Their state lives in compiler::Live and floatsim::Simulator, which have no snapshot yet.
-        AgentName::BmuFloat | AgentName::BmuChipPerEnsemble => false,
     }
 }
 
@@ -1524,6 +1536,15 @@ enum AgentStateOut<'a> {
     QTable {
         agent: &'a QTableAgent,
     },
+    /// The encoder-init stream is not saved: its position is the agent's
+    /// `encoder_values_drawn()`, replayed on resume.
+    BmuFloat {
+        agent: &'a BmuFloatAgent,
+    },
+    /// The running board (a board snapshot payload) and the compiler's accounts (`compiler::Live`).
+    BmuChipPerEnsemble {
+        agent: &'a BmuChipEnsembleAgent,
+    },
     BmuChipSingle {
         agent: &'a BmuChipSingleAgent,
     },
@@ -1541,6 +1562,12 @@ enum AgentStateIn {
     },
     QTable {
         agent: QTableAgent,
+    },
+    BmuFloat {
+        agent: Box<BmuFloatAgent>,
+    },
+    BmuChipPerEnsemble {
+        agent: Box<BmuChipEnsembleAgent>,
     },
     BmuChipSingle {
         agent: Box<BmuChipSingleAgent>,
@@ -1610,10 +1637,13 @@ struct CheckpointIn {
     env: CartPole,
     utilization_start: Vec<String>,
     agent: AgentStateIn,
+    /// Where it was read from (not in the file).
+    #[serde(skip)]
+    path: PathBuf,
 }
 
 impl CheckpointIn {
-    fn split(self) -> (Progress, AgentStateIn) {
+    fn split(self) -> (Progress, AgentStateIn, PathBuf) {
         let progress = Progress {
             records: self.records,
             tracker: self.tracker,
@@ -1623,7 +1653,7 @@ impl CheckpointIn {
             exhausted_resource: self.exhausted_resource,
             utilization_start: self.utilization_start,
         };
-        (progress, self.agent)
+        (progress, self.agent, self.path)
     }
 }
 
@@ -1687,8 +1717,9 @@ impl Checkpointer {
 fn read_checkpoint(path: &Path, seed: u64, name: AgentName) -> anyhow::Result<CheckpointIn> {
     let bytes = std::fs::read(path).map_err(|e| anyhow::anyhow!("cannot read: {e}"))?;
     let payload = chip::decode_frame(&bytes, CHECKPOINT_KIND)?;
-    let cp: CheckpointIn =
+    let mut cp: CheckpointIn =
         serde_json::from_slice(payload).map_err(|e| anyhow::anyhow!("does not decode: {e}"))?;
+    cp.path = path.to_path_buf();
     if cp.bmu_version != env!("CARGO_PKG_VERSION") {
         anyhow::bail!("written by bmu {}, this is bmu {}", cp.bmu_version, env!("CARGO_PKG_VERSION"));
     }
@@ -1705,6 +1736,31 @@ fn read_checkpoint(path: &Path, seed: u64, name: AgentName) -> anyhow::Result<Ch
     }
     if !cp.finished && cp.error.is_some() {
         anyhow::bail!("records an error but not the end of the run");
+    }
+    // The parts a decoder cannot check alone: the graph's indices into itself first (the agents'
+    // checks index by it), then the agent's own into its graph, board or simulators.
+    let graph = match &cp.agent {
+        AgentStateIn::SynapticQ { agent, .. } => Some(agent.graph()),
+        AgentStateIn::QTable { agent } => Some(agent.graph()),
+        AgentStateIn::BmuFloat { agent } => Some(agent.graph()),
+        AgentStateIn::BmuChipPerEnsemble { agent } => Some(agent.graph()),
+        AgentStateIn::BmuChipSingle { agent } => Some(agent.graph()),
+        #[cfg(feature = "ddqn")]
+        AgentStateIn::Ddqn { .. } => None,
+    };
+    if let Some(graph) = graph {
+        graph
+            .check_restored(cp.records.len())
+            .map_err(|e| anyhow::anyhow!("its graph is inconsistent: {e}"))?;
+    }
+    match &cp.agent {
+        AgentStateIn::SynapticQ { agent, .. } => agent.check_restored()?,
+        AgentStateIn::QTable { agent } => agent.check_restored()?,
+        AgentStateIn::BmuFloat { agent } => agent.check_restored()?,
+        AgentStateIn::BmuChipPerEnsemble { agent } => agent.check_restored()?,
+        AgentStateIn::BmuChipSingle { agent } => agent.check_restored()?,
+        #[cfg(feature = "ddqn")]
+        AgentStateIn::Ddqn { .. } => {}
     }
     Ok(cp)
 }
@@ -1769,42 +1825,82 @@ impl QInitSource for CountingQInit {
     }
 }
 
-/// Runs one span of episodes of an agent (for DDQN, on its own thread pool).
-type SpanRunner<'a, A> =
-    dyn FnMut(&mut A, &mut Progress, std::ops::Range<usize>) -> SpanEnd<<A as Agent>::Error> + 'a;
+/// Runs one span of episodes of an agent ([`plain_span`], or for DDQN on its own thread pool).
+type SpanRunner<A> = fn(
+    &mut A,
+    &mut Progress,
+    &RunOptions,
+    std::ops::Range<usize>,
+    &mut (dyn FnMut(&EpisodeRecord) + Send),
+) -> SpanEnd<<A as Agent>::Error>;
 
-/// Runs spans of `every` episodes, saving after each (and once more when the run is over).
-fn drive<A: Agent>(
-    agent: &mut A,
-    progress: &mut Progress,
-    run: &RunOptions,
-    every: usize,
-    exhausted: &dyn Fn(&A::Error) -> Option<String>,
-    run_span: &mut SpanRunner<'_, A>,
-    save: &mut dyn FnMut(&A, &Progress) -> anyhow::Result<()>,
-) -> anyhow::Result<()> {
-    while !progress.finished {
-        let start = progress.records.len();
-        let end = start.saturating_add(every).min(run.episodes);
-        match run_span(agent, progress, start..end) {
-            SpanEnd::Continue => progress.finished = end >= run.episodes,
-            SpanEnd::Converged => progress.finished = true,
-            SpanEnd::Failed(e) => {
-                progress.exhausted_resource = match &e {
-                    gym::RunError::Agent { source, .. } => exhausted(source),
-                    _ => None,
-                };
-                progress.error = Some(e.to_string());
-                progress.finished = true;
+/// What every agent kind's resumable run shares: the seed, where it saves, who hears of episodes,
+/// and the checkpoint it continues from (taken by the one [`SeedRun::train`] call).
+struct SeedRun<'r> {
+    seed: u64,
+    name: AgentName,
+    run: &'r RunOptions,
+    max_steps: usize,
+    checkpointer: &'r Checkpointer,
+    /// The checkpoint's progress and agent state, and its file (which refusals name).
+    saved: Option<(Progress, AgentStateIn, PathBuf)>,
+    on_episode: &'r mut (dyn FnMut(&EpisodeRecord) + Send),
+}
+
+impl SeedRun<'_> {
+    /// Starts the agent (`new`: the agent and its start-of-run utilization lines) or takes it out
+    /// of the checkpoint (`restore`, which refuses another agent kind's state with [`mismatch`]), then runs
+    /// spans of `every` episodes, saving the agent as `save` puts it after each (and once more when
+    /// the run is over).
+    fn train<A: Agent>(
+        &mut self,
+        new: impl FnOnce() -> anyhow::Result<(A, Vec<String>)>,
+        restore: impl FnOnce(AgentStateIn) -> anyhow::Result<A>,
+        save: impl for<'x> Fn(&'x A) -> anyhow::Result<AgentStateOut<'x>>,
+        exhausted: fn(&A::Error) -> Option<String>,
+        run_span: SpanRunner<A>,
+    ) -> anyhow::Result<(A, Progress)> {
+        let (seed, name, run) = (self.seed, self.name, self.run);
+        let (mut agent, mut progress) = match self.saved.take() {
+            None => {
+                let (agent, utilization_start) = new()?;
+                (agent, Progress::fresh(run, self.max_steps, utilization_start))
             }
+            Some((progress, state, path)) => {
+                (restore(state).with_context(|| format!("{}", path.display()))?, progress)
+            }
+        };
+        while !progress.finished {
+            let start = progress.records.len();
+            let end = start.saturating_add(self.checkpointer.every).min(run.episodes);
+            match run_span(&mut agent, &mut progress, run, start..end, &mut *self.on_episode) {
+                SpanEnd::Continue => progress.finished = end >= run.episodes,
+                SpanEnd::Converged => progress.finished = true,
+                SpanEnd::Failed(e) => {
+                    progress.exhausted_resource = match &e {
+                        gym::RunError::Agent { source, .. } => exhausted(source),
+                        _ => None,
+                    };
+                    progress.error = Some(e.to_string());
+                    progress.finished = true;
+                }
+            }
+            self.checkpointer.write(seed, name, &progress, save(&agent)?)?;
         }
-        save(agent, progress)?;
+        Ok((agent, progress))
     }
-    Ok(())
 }
 
 fn mismatch(seed: u64, name: AgentName) -> anyhow::Error {
     anyhow::anyhow!("seed {seed}: the checkpoint holds another agent's state than {}", name.cli_name())
+}
+
+/// A checkpoint's agent must have been written with the options this run was started with.
+fn same_options(seed: u64, same: bool) -> anyhow::Result<()> {
+    if !same {
+        anyhow::bail!("seed {seed}: the checkpoint was written with other agent options");
+    }
+    Ok(())
 }
 
 /// Trains one seed with checkpoints, from scratch or from `saved`. The result is the same as
@@ -1823,26 +1919,26 @@ fn train_seed_resumable(
 ) -> anyhow::Result<SeedResult> {
     let started = std::time::Instant::now();
     let run = RunOptions { seed, ..run.clone() };
-    let run = &run;
-    let every = checkpointer.every;
     let saved = saved.map(CheckpointIn::split);
+    let mut seed_run = SeedRun { seed, name, run: &run, max_steps, checkpointer, saved, on_episode };
     let mut result = match config {
         AgentConfig::SynapticQ(options) => {
             let draws = Arc::new(AtomicU64::new(0));
             let stream =
                 || PcgQInit::new(options.q_init, gym::derive_seed(seed, agents::SEED_PURPOSE_Q_INIT));
-            let (mut agent, mut progress) = match saved {
-                None => {
+            let (agent, progress) = seed_run.train(
+                || {
                     let source = CountingQInit { inner: stream(), draws: Arc::clone(&draws) };
-                    (
+                    Ok((
                         SynapticQAgent::with_q_init_source(options.clone(), seed, Box::new(source))?,
-                        Progress::fresh(run, max_steps, Vec::new()),
-                    )
-                }
-                Some((progress, AgentStateIn::SynapticQ { mut agent, q_init_draws })) => {
-                    if agent.options() != options {
-                        anyhow::bail!("seed {seed}: the checkpoint was written with other agent options");
-                    }
+                        Vec::new(),
+                    ))
+                },
+                |state| {
+                    let AgentStateIn::SynapticQ { mut agent, q_init_draws } = state else {
+                        return Err(mismatch(seed, name));
+                    };
+                    same_options(seed, agent.options() == options)?;
                     let most =
                         (agent.graph().n_neurons() as u64 + 1).saturating_mul(options.n_actions as u64);
                     if q_init_draws > most {
@@ -1856,99 +1952,113 @@ fn train_seed_resumable(
                     }
                     draws.store(q_init_draws, Ordering::Relaxed);
                     agent.set_q_init_source(Box::new(CountingQInit { inner, draws: Arc::clone(&draws) }));
-                    (agent, progress)
-                }
-                Some(_) => return Err(mismatch(seed, name)),
-            };
-            drive(
-                &mut agent,
-                &mut progress,
-                run,
-                every,
-                &never_exhausted,
-                &mut |a, p, r| plain_span(a, p, run, r, &mut *on_episode),
-                &mut |a, p| {
-                    let q_init_draws = draws.load(Ordering::Relaxed);
-                    checkpointer.write(seed, name, p, AgentStateOut::SynapticQ { agent: a, q_init_draws })
+                    Ok(agent)
                 },
+                |agent| Ok(AgentStateOut::SynapticQ { agent, q_init_draws: draws.load(Ordering::Relaxed) }),
+                never_exhausted,
+                plain_span,
             )?;
             resumable_graph_result(seed, name, &agent, progress)
         }
         AgentConfig::QTable(options) => {
-            let (mut agent, mut progress) = match saved {
-                None => {
-                    (QTableAgent::new(options.clone(), seed)?, Progress::fresh(run, max_steps, Vec::new()))
-                }
-                Some((progress, AgentStateIn::QTable { agent })) => (agent, progress),
-                Some(_) => return Err(mismatch(seed, name)),
-            };
-            drive(
-                &mut agent,
-                &mut progress,
-                run,
-                every,
-                &never_exhausted,
-                &mut |a, p, r| plain_span(a, p, run, r, &mut *on_episode),
-                &mut |a, p| checkpointer.write(seed, name, p, AgentStateOut::QTable { agent: a }),
+            let (agent, progress) = seed_run.train(
+                || Ok((QTableAgent::new(options.clone(), seed)?, Vec::new())),
+                |state| {
+                    let AgentStateIn::QTable { agent } = state else { return Err(mismatch(seed, name)) };
+                    same_options(seed, agent.options() == options)?;
+                    Ok(agent)
+                },
+                |agent| Ok(AgentStateOut::QTable { agent }),
+                never_exhausted,
+                plain_span,
             )?;
             resumable_graph_result(seed, name, &agent, progress)
         }
         AgentConfig::BmuChipSingle(options) => {
-            let (mut agent, mut progress) = match saved {
-                None => {
+            let (agent, progress) = seed_run.train(
+                || {
                     let agent = BmuChipSingleAgent::new(options.clone(), chip_spec, seed)?;
                     let start = agent.utilization_summary();
-                    (agent, Progress::fresh(run, max_steps, start))
-                }
-                Some((progress, AgentStateIn::BmuChipSingle { agent })) => (*agent, progress),
-                Some(_) => return Err(mismatch(seed, name)),
-            };
-            drive(
-                &mut agent,
-                &mut progress,
-                run,
-                every,
-                &chip_single_exhausted,
-                &mut |a, p, r| plain_span(a, p, run, r, &mut *on_episode),
-                &mut |a, p| checkpointer.write(seed, name, p, AgentStateOut::BmuChipSingle { agent: a }),
+                    Ok((agent, start))
+                },
+                |state| {
+                    let AgentStateIn::BmuChipSingle { agent } = state else {
+                        return Err(mismatch(seed, name));
+                    };
+                    same_options(seed, agent.options() == options && agent.board().spec() == chip_spec)?;
+                    Ok(*agent)
+                },
+                |agent| Ok(AgentStateOut::BmuChipSingle { agent }),
+                chip_single_exhausted,
+                plain_span,
             )?;
-            let utilization_start = std::mem::take(&mut progress.utilization_start);
-            let mut result = resumable_graph_result(seed, name, &agent, progress);
-            chip_single_extras(&mut result, &agent, utilization_start);
-            result
+            resumable_chip_result(seed, name, &agent, progress, chip_single_extras)
         }
         #[cfg(feature = "ddqn")]
         AgentConfig::Ddqn(options) => {
-            let (mut agent, mut progress) = match saved {
-                None => (ddqn::DdqnAgent::new(seed, options)?, Progress::fresh(run, max_steps, Vec::new())),
-                Some((progress, AgentStateIn::Ddqn { agent })) => {
-                    if &agent.options != options {
-                        anyhow::bail!("seed {seed}: the checkpoint was written with other agent options");
-                    }
-                    (ddqn::DdqnAgent::restore(&agent)?, progress)
-                }
-                Some(_) => return Err(mismatch(seed, name)),
-            };
-            drive(
-                &mut agent,
-                &mut progress,
-                run,
-                every,
-                &never_exhausted,
-                &mut |a, p, r| {
+            let (agent, progress) = seed_run.train(
+                || Ok((ddqn::DdqnAgent::new(seed, options)?, Vec::new())),
+                |state| {
+                    let AgentStateIn::Ddqn { agent: snapshot } = state else {
+                        return Err(mismatch(seed, name));
+                    };
+                    same_options(seed, &snapshot.options == options)?;
+                    Ok(ddqn::DdqnAgent::restore(&snapshot)?)
+                },
+                |agent| Ok(AgentStateOut::Ddqn { agent: agent.snapshot()? }),
+                never_exhausted,
+                |a, p, run, r, on_episode| {
                     let (env, records, tracker) = (&mut p.env, &mut p.records, &mut p.tracker);
-                    let on_episode = &mut *on_episode;
                     a.pinned(|a| gym::run_episode_span(env, a, run, r, records, tracker, on_episode))
                 },
-                &mut |a, p| checkpointer.write(seed, name, p, AgentStateOut::Ddqn { agent: a.snapshot()? }),
             )?;
             ddqn_result(seed, &agent, &progress.records, progress.tracker.found(), progress.error)
         }
-        AgentConfig::BmuFloat(_) | AgentConfig::BmuChipPerEnsemble(_) => {
-            anyhow::bail!(
-                "--agent {} has no checkpoints (available for {CHECKPOINT_AGENTS})",
-                name.cli_name()
-            )
+        AgentConfig::BmuFloat(options) => {
+            let (agent, progress) = seed_run.train(
+                || Ok((BmuFloatAgent::new(options.clone(), seed)?, Vec::new())),
+                |state| {
+                    let AgentStateIn::BmuFloat { mut agent } = state else {
+                        return Err(mismatch(seed, name));
+                    };
+                    same_options(seed, agent.options() == options)?;
+                    // The stream BmuFloatAgent::new draws from, advanced to where the agent was.
+                    let mut stream = PcgQInit::new(
+                        options.encoder_init,
+                        gym::derive_seed(seed, agents::SEED_PURPOSE_Q_INIT),
+                    );
+                    for _ in 0..agent.encoder_values_drawn() {
+                        stream.next_value();
+                    }
+                    agent.set_encoder_source(Box::new(stream));
+                    Ok(*agent)
+                },
+                |agent| Ok(AgentStateOut::BmuFloat { agent }),
+                never_exhausted,
+                plain_span,
+            )?;
+            resumable_graph_result(seed, name, &agent, progress)
+        }
+        AgentConfig::BmuChipPerEnsemble(options) => {
+            let options = per_ensemble_options(options, chip_spec, seed);
+            let (agent, progress) = seed_run.train(
+                || {
+                    let agent = BmuChipEnsembleAgent::new(options.clone())?;
+                    let start = agent.utilization_summary();
+                    Ok((agent, start))
+                },
+                |state| {
+                    let AgentStateIn::BmuChipPerEnsemble { agent } = state else {
+                        return Err(mismatch(seed, name));
+                    };
+                    same_options(seed, agent.options() == &options)?;
+                    Ok(*agent)
+                },
+                |agent| Ok(AgentStateOut::BmuChipPerEnsemble { agent }),
+                per_ensemble_exhausted,
+                plain_span,
+            )?;
+            resumable_chip_result(seed, name, &agent, progress, per_ensemble_extras)
         }
     };
     result.wall_seconds = started.elapsed().as_secs_f64();
@@ -1974,12 +2084,26 @@ fn resumable_graph_result<A: TopologyReport>(
     )
 }
 
+/// [`resumable_graph_result`] with the chip columns and utilization `extras` adds.
+fn resumable_chip_result<A: TopologyReport>(
+    seed: u64,
+    name: AgentName,
+    agent: &A,
+    mut progress: Progress,
+    extras: fn(&mut SeedResult, &A, Vec<String>),
+) -> SeedResult {
+    let utilization_start = std::mem::take(&mut progress.utilization_start);
+    let mut result = resumable_graph_result(seed, name, agent, progress);
+    extras(&mut result, agent, utilization_start);
+    result
+}
+
 fn plain_span<A: Agent>(
     agent: &mut A,
     progress: &mut Progress,
     run: &RunOptions,
     range: std::ops::Range<usize>,
-    on_episode: &mut dyn FnMut(&EpisodeRecord),
+    on_episode: &mut (dyn FnMut(&EpisodeRecord) + Send),
 ) -> SpanEnd<A::Error> {
     gym::run_episode_span(
         &mut progress.env,
