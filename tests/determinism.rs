@@ -151,15 +151,7 @@ fn noisy_board() -> (BoardSpec, BoardImage) {
                 noise_enabled: c % 2 == 0 && i % 3 != 0,
             });
         }
-        core.synapse_groups.push(SynapseGroup {
-            weight_exp: 0,
-            weight_bits: 8,
-            index_bits: 0,
-            delay_bits: 0,
-            tag_bits: 0,
-            learning_profile: None,
-            plastic: false,
-        });
+        core.synapse_groups.push(SynapseGroup::default());
         let mut row = SynapseRow::default();
         for k in 0..NOISY_COMPARTMENTS {
             row.weight_mant.push(20 + (mix(u64::from(c * 1000 + k)) % 100) as i16);

@@ -45,15 +45,7 @@ fn small_board() -> Board {
                 noise_enabled: i % 2 == 0,
             });
         }
-        core.synapse_groups.push(SynapseGroup {
-            weight_exp: 0,
-            weight_bits: 8,
-            index_bits: 0,
-            delay_bits: 0,
-            tag_bits: 0,
-            learning_profile: None,
-            plastic: false,
-        });
+        core.synapse_groups.push(SynapseGroup::default());
         let mut row = SynapseRow::default();
         for k in 0..4u16 {
             row.weight_mant.push(40 + 10 * k as i16);
